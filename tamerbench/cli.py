@@ -1,0 +1,88 @@
+"""The ``tamerbench`` command: run | validate | report | oracle | bench.
+
+Exit codes: 0 success, 2 bad input (one-line reason on stderr), 1 any other failure.
+Each subcommand's work lives in its own module; this file only parses arguments.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+
+from tamerbench.errors import UserError
+
+
+def _add_run(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("run", help="run a study file", description="Run every run of a study.")
+    p.add_argument("study", help="study file (TOML)")
+    p.add_argument("--out", default="results", help="results root (default: results/)")
+    p.add_argument("--backend", choices=("ray", "serial"), default="ray")
+    p.add_argument("--workers", type=int, default=None, help="worker processes (default: all cores)")
+    p.add_argument("--address", default=None, help="Ray cluster address (default: $RAY_ADDRESS, else local)")
+    p.add_argument("--resume", action="store_true", help="run only the runs that are missing")
+    p.set_defaults(handler="tamerbench.execute:cli_run")
+
+
+def _add_validate(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("validate", help="check a study file and print its runs; writes nothing",
+                       description="Validate a study file; print conditions, runs and estimated steps.")
+    p.add_argument("study", help="study file (TOML)")
+    p.set_defaults(handler="tamerbench.study:cli_validate")
+
+
+def _add_report(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("report", help="write report.md, report.html and figures for a results folder",
+                       description="Write the statistical report of a study's results.")
+    p.add_argument("results_dir", help="results/<study> folder")
+    p.add_argument("--out", default=None, help="output folder (default: reports/<study>)")
+    p.add_argument("--band", choices=("ci", "se"), default="ci",
+                   help="learning-curve band: 95%% CI (default) or standard error")
+    p.set_defaults(handler="tamerbench.report.render:cli_report")
+
+
+def _add_oracle(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("oracle", help="build or check oracle Q-functions",
+                       description="Build or check the near-optimal Q-functions in oracles/.")
+    p.add_argument("action", choices=("build", "check"))
+    p.add_argument("task", nargs="?", default=None, help="mountain_car or cart_pole (check: all if omitted)")
+    p.add_argument("--variant", default=None, help="rl-library or gym (default: both)")
+    p.add_argument("--dir", default="oracles", help="oracle folder (default: oracles/)")
+    p.set_defaults(handler="tamerbench.oracles:cli_oracle")
+
+
+def _add_bench(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("bench", help="measure env steps per second of named configurations",
+                       description="Benchmark the compiled engine (and the pure-Python path).")
+    p.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    p.add_argument("--only", default=None, help="comma-separated configuration names")
+    p.add_argument("--quick", action="store_true", help="shorter measurements")
+    p.set_defaults(handler="tamerbench.bench:cli_bench")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of the ``tamerbench`` command."""
+    parser = argparse.ArgumentParser(prog="tamerbench", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    for add in (_add_run, _add_validate, _add_report, _add_oracle, _add_bench):
+        add(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point; returns the process exit code."""
+    args = build_parser().parse_args(argv)
+    module_name, func_name = args.handler.split(":")
+    try:
+        module = __import__(module_name, fromlist=[func_name])
+        return int(getattr(module, func_name)(args) or 0)
+    except UserError as exc:
+        print(f"tamerbench {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"tamerbench {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

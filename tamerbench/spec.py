@@ -1,0 +1,269 @@
+"""Frozen run specifications: everything one run needs, hashable and serialisable.
+
+A :class:`RunSpec` is the single input of :func:`tamerbench.run.run`. Study files
+(``tamerbench.study``) expand into RunSpecs; the dataclass fields below are also the
+schema that study files are validated against, so every field carries a docstring.
+
+Fields left as ``None`` mean "the task's default" and are filled in by
+:func:`resolve`, which every consumer calls before hashing or running, so that a
+``run_id`` always names fully explicit parameters.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+
+TASKS = ("mountain_car", "cart_pole")
+VARIANTS = ("rl-library", "gym")
+TECHNIQUES = (
+    "sarsa",
+    "tamer",
+    "reward_shaping",
+    "q_augmentation",
+    "action_biasing",
+    "control_sharing",
+)
+MODES = ("sequential", "simultaneous")
+
+
+@dataclass(frozen=True)
+class SarsaParams:
+    """SARSA(lambda) on linear Gaussian-RBF features (paper §2.1; REFERENCE.md).
+
+    Attributes:
+        alpha: Step size; the update is w += alpha * delta * e (not divided by feature count).
+        lam: Trace decay lambda.
+        gamma: Discount factor.
+        epsilon: Initial exploration rate of the epsilon-greedy policy.
+        epsilon_decay: Factor applied to epsilon after every episode.
+        init_weight: Initial value of every weight (pessimistic for mountain car).
+        traces: "replacing" (default) or "accumulating" eligibility traces.
+        rbf_per_dim: Number of RBF means per state dimension.
+        rel_width: Knox's relWidth; kernel width w = (hi - lo) * rel_width / (n - 1).
+        bias: Value of the per-action bias feature (0 disables it).
+        knox: Reproduce the original Java code: traces kept across episodes, replacing
+            traces that do not zero other actions' traces, ties keep the previous action,
+            and the step cap ends the episode as terminal.
+        cutoff: Gaussian kernels whose value is below this are treated as zero.
+    """
+
+    alpha: float | None = None
+    lam: float | None = None
+    gamma: float | None = None
+    epsilon: float | None = None
+    epsilon_decay: float | None = None
+    init_weight: float | None = None
+    traces: str = "replacing"
+    rbf_per_dim: int | None = None
+    rel_width: float | None = None
+    bias: float = 0.1
+    knox: bool = False
+    cutoff: float = 1e-6
+
+
+@dataclass(frozen=True)
+class HhatParams:
+    """The model of human reward, H-hat (paper §2.2).
+
+    Attributes:
+        kind: "linear" (gradient descent on RBF state-action features), "knn" (per-action
+            k-NN, k = max(1, floor(sqrt(N)))), or "fixed" (frozen weights loaded from ``path``).
+        lr: Learning rate of the linear model.
+        init_weight: Initial weight of the linear model.
+        path: JSON weight file for ``kind = "fixed"`` (relative to the study file).
+        rbf_per_dim: RBF means per dimension of the linear model (task default if unset).
+        rel_width: relWidth of the linear model's RBFs (task default if unset).
+    """
+
+    kind: str = "linear"
+    lr: float = 0.001
+    init_weight: float = 0.0
+    path: str = ""
+    rbf_per_dim: int | None = None
+    rel_width: float | None = None
+
+
+@dataclass(frozen=True)
+class CreditParams:
+    """TAMER credit assignment on the simulated clock (paper §2.2 and footnote 5).
+
+    Attributes:
+        step_seconds: Simulated duration of one environment step.
+        density: Assumed delay density, "uniform" or "gamma".
+        lo: Lower bound of the uniform density (seconds).
+        hi: Upper bound of the uniform density (seconds).
+        shape: Shape k of the gamma density.
+        scale: Scale theta of the gamma density (seconds).
+        extrapolate: Divide a step's label by its received credit once that exceeds 0.5.
+    """
+
+    step_seconds: float = 0.2
+    density: str = "uniform"
+    lo: float = 0.2
+    hi: float = 0.8
+    shape: float = 2.0
+    scale: float = 0.2
+    extrapolate: bool = True
+
+
+@dataclass(frozen=True)
+class TrainerParams:
+    """A simulated trainer (see docs/trainers.md). ``preset`` names a documented set.
+
+    Attributes:
+        preset: Name of the trainer preset ("none" for runs without a trainer).
+    """
+
+    preset: str = "none"
+
+
+@dataclass(frozen=True)
+class EligibilityParams:
+    """The eligibility module that sets beta in simultaneous mode (paper §4.1).
+
+    Attributes:
+        a: Accumulation factor: e <- min(1, e + a * f_n) on trained steps.
+        step_decay: Per-step decay of e on steps without training.
+        episode_decay: Extra decay of e at the end of every episode.
+        rbf_per_dim: RBF means per dimension of the module's features (task default if unset).
+        rel_width: relWidth of the module's features (task default if unset).
+    """
+
+    a: float = 0.2
+    step_decay: float | None = None
+    episode_decay: float | None = None
+    rbf_per_dim: int | None = None
+    rel_width: float | None = None
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One run: a task, a technique, its parameters and a seed.
+
+    Attributes:
+        task: "mountain_car" or "cart_pole".
+        variant: "rl-library" (Knox's environment copy) or "gym" (gymnasium-identical).
+        technique: One of TECHNIQUES.
+        mode: "sequential" or "simultaneous" (paper §3 and §4).
+        episodes: Counted episodes of the run.
+        seed: Root seed of the study.
+        replicate: Replicate index; seeds derive from (seed, replicate) via SeedSequence,
+            so replicate r of every condition shares its environment stream.
+        max_steps: Step cap per episode (the variant's default if unset).
+        cap_terminal: Whether reaching the cap is terminal (variant default if unset).
+        beta: Combination parameter beta (sequential: beta0 of the annealing schedule).
+        beta_decay: Sequential annealing factor d in beta0 * d**episode (task default if unset).
+        cs: Eligibility scale c_s (simultaneous mode).
+        train_start: First training episode (1-based) in simultaneous mode.
+        train_episodes: Training episodes: simultaneous window length, or sequential phase 1.
+        study: Name of the study the run belongs to.
+        condition: Readable condition label.
+    """
+
+    task: str = "mountain_car"
+    variant: str = "rl-library"
+    technique: str = "sarsa"
+    mode: str = "sequential"
+    episodes: int = 500
+    seed: int = 0
+    replicate: int = 0
+    max_steps: int | None = None
+    cap_terminal: bool | None = None
+    beta: float = 0.0
+    beta_decay: float | None = None
+    cs: float = 0.0
+    train_start: int = 1
+    train_episodes: int = 0
+    study: str = ""
+    condition: str = ""
+    sarsa: SarsaParams = field(default_factory=SarsaParams)
+    hhat: HhatParams = field(default_factory=HhatParams)
+    credit: CreditParams = field(default_factory=CreditParams)
+    trainer: TrainerParams = field(default_factory=TrainerParams)
+    eligibility: EligibilityParams = field(default_factory=EligibilityParams)
+
+    @property
+    def run_id(self) -> str:
+        """Stable 16-hex-digit hash of the fully resolved spec."""
+        text = json.dumps(to_dict(resolve(self)), sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+    def seed_sequence(self) -> np.random.SeedSequence:
+        """The run's SeedSequence, derived from the study seed and the replicate index."""
+        return np.random.SeedSequence(self.seed, spawn_key=(self.replicate,))
+
+    @property
+    def run_seed(self) -> int:
+        """A 32-bit integer that identifies the run's random streams (the ``seed`` column)."""
+        return int(self.seed_sequence().generate_state(1)[0])
+
+
+TASK_DEFAULTS: dict[str, dict[str, Any]] = {
+    "mountain_car": {
+        "sarsa": dict(alpha=0.15, lam=0.84, gamma=1.0, epsilon=0.00625, epsilon_decay=0.99,
+                      init_weight=-10.0, rbf_per_dim=40, rel_width=0.08),
+        "hhat": dict(rbf_per_dim=40, rel_width=0.08),
+        "eligibility": dict(step_decay=0.9998, episode_decay=1.0, rbf_per_dim=40, rel_width=0.08),
+        "beta_decay": 0.98,
+    },
+    "cart_pole": {
+        "sarsa": dict(alpha=0.05, lam=0.86, gamma=0.999, epsilon=0.085, epsilon_decay=0.9995,
+                      init_weight=0.0, rbf_per_dim=8, rel_width=0.13),
+        "hhat": dict(rbf_per_dim=8, rel_width=0.13),
+        "eligibility": dict(step_decay=0.99996, episode_decay=0.98, rbf_per_dim=8, rel_width=0.13),
+        "beta_decay": 0.97,
+    },
+}
+
+VARIANT_DEFAULTS: dict[tuple[str, str], dict[str, Any]] = {
+    ("mountain_car", "rl-library"): dict(max_steps=500, cap_terminal=True),
+    ("mountain_car", "gym"): dict(max_steps=200, cap_terminal=False),
+    ("cart_pole", "rl-library"): dict(max_steps=300, cap_terminal=True),
+    ("cart_pole", "gym"): dict(max_steps=500, cap_terminal=False),
+}
+
+
+def _fill(obj: Any, defaults: dict[str, Any]) -> Any:
+    """Replace the ``None`` fields of a dataclass by ``defaults``."""
+    missing = {k: v for k, v in defaults.items() if getattr(obj, k) is None}
+    return replace(obj, **missing) if missing else obj
+
+
+def resolve(spec: RunSpec) -> RunSpec:
+    """Return ``spec`` with every task- or variant-dependent default made explicit."""
+    if spec.task not in TASK_DEFAULTS:
+        raise ValueError(f"task: unknown task {spec.task!r}; allowed: {', '.join(TASKS)}")
+    if spec.variant not in VARIANTS:
+        raise ValueError(f"variant: unknown variant {spec.variant!r}; allowed: {', '.join(VARIANTS)}")
+    td = TASK_DEFAULTS[spec.task]
+    top = dict(VARIANT_DEFAULTS[(spec.task, spec.variant)], beta_decay=td["beta_decay"])
+    if spec.sarsa.knox:
+        top["cap_terminal"] = True
+    spec = _fill(spec, top)
+    return replace(
+        spec,
+        sarsa=_fill(spec.sarsa, td["sarsa"]),
+        hhat=_fill(spec.hhat, td["hhat"]),
+        eligibility=_fill(spec.eligibility, td["eligibility"]),
+    )
+
+
+def to_dict(spec: RunSpec) -> dict[str, Any]:
+    """Plain nested dict of a spec (JSON-serialisable)."""
+    return dataclasses.asdict(spec)
+
+
+def from_dict(data: dict[str, Any]) -> RunSpec:
+    """Inverse of :func:`to_dict`."""
+    kwargs = dict(data)
+    for name, cls in (("sarsa", SarsaParams), ("hhat", HhatParams), ("credit", CreditParams),
+                      ("trainer", TrainerParams), ("eligibility", EligibilityParams)):
+        if name in kwargs and isinstance(kwargs[name], dict):
+            kwargs[name] = cls(**kwargs[name])
+    return RunSpec(**kwargs)
