@@ -18,21 +18,23 @@ def _add_run(sub: argparse._SubParsersAction) -> None:
     p.add_argument("study", help="study file (TOML)")
     p.add_argument("--out", default="results", help="results root (default: results/)")
     p.add_argument("--backend", choices=("ray", "serial"), default="ray")
-    p.add_argument("--workers", type=int, default=None, help="worker processes (default: all cores)")
-    p.add_argument("--address", default=None, help="Ray cluster address (default: $RAY_ADDRESS, else local)")
+    p.add_argument("--workers", type=int, default=None, 
+                   help="worker processes (default: all cores)")
+    p.add_argument("--address", default=None,
+                   help="Ray cluster address (default: $RAY_ADDRESS, else local)")
     p.add_argument("--resume", action="store_true", help="run only the runs that are missing")
     p.set_defaults(handler="tamerbench.execute:cli_run")
 
 
 def _add_validate(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("validate", help="check a study file and print its runs; writes nothing",
-                       description="Validate a study file; print conditions, runs and estimated steps.")
+                       description="Validate a study file: print conditions, runs, steps.")
     p.add_argument("study", help="study file (TOML)")
     p.set_defaults(handler="tamerbench.study:cli_validate")
 
 
 def _add_report(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("report", help="write report.md, report.html and figures for a results folder",
+    p = sub.add_parser("report", help="write report.md, report.html and figures",
                        description="Write the statistical report of a study's results.")
     p.add_argument("results_dir", help="results/<study> folder")
     p.add_argument("--out", default=None, help="output folder (default: reports/<study>)")
@@ -45,7 +47,8 @@ def _add_oracle(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("oracle", help="build or check oracle Q-functions",
                        description="Build or check the near-optimal Q-functions in oracles/.")
     p.add_argument("action", choices=("build", "check"))
-    p.add_argument("task", nargs="?", default=None, help="mountain_car or cart_pole (check: all if omitted)")
+    p.add_argument("task", nargs="?", default=None,
+                   help="mountain_car or cart_pole (check: all if omitted)")
     p.add_argument("--variant", default=None, help="rl-library or gym (default: both)")
     p.add_argument("--dir", default="oracles", help="oracle folder (default: oracles/)")
     p.set_defaults(handler="tamerbench.oracles:cli_oracle")

@@ -240,7 +240,8 @@ def resolve(spec: RunSpec) -> RunSpec:
     if spec.task not in TASK_DEFAULTS:
         raise ValueError(f"task: unknown task {spec.task!r}; allowed: {', '.join(TASKS)}")
     if spec.variant not in VARIANTS:
-        raise ValueError(f"variant: unknown variant {spec.variant!r}; allowed: {', '.join(VARIANTS)}")
+        allowed = ", ".join(VARIANTS)
+        raise ValueError(f"variant: unknown variant {spec.variant!r}; allowed: {allowed}")
     td = TASK_DEFAULTS[spec.task]
     top = dict(VARIANT_DEFAULTS[(spec.task, spec.variant)], beta_decay=td["beta_decay"])
     if spec.sarsa.knox:
