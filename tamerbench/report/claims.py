@@ -1,0 +1,164 @@
+"""Claims of a study: comparisons with the baselines, Holm families, full success, power.
+
+Every function takes the *run frame* of :func:`tamerbench.report.stats.per_run_metrics`
+(one row per run, one scalar per metric; the run is the unit of analysis).
+A condition is identified by (task, condition). Baselines are the techniques in
+BASELINES: ``sarsa`` (SARSA-only) and ``tamer`` (TAMER-only).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+
+import numpy as np
+import pandas as pd
+
+from tamerbench.report import stats
+
+BASELINES = ("sarsa", "tamer")
+SWEEP_AXES = ("beta", "cs")
+
+
+def conditions(runs: pd.DataFrame) -> pd.DataFrame:
+    """One row per (task, condition) of the run frame with its descriptors and run count ``n``."""
+    skip = ("run_id", "seed", "replicate", "task", "condition", *stats.METRICS)
+    groups = runs.groupby(["task", "condition"], sort=True)
+    out = groups[[c for c in runs.columns if c not in skip]].first()
+    out["n"] = groups.size()
+    order = [c for c in ("technique", "beta", "cs") if c in out]
+    return out.reset_index().sort_values(["task", *order, "condition"], ignore_index=True)
+
+
+def _same(x: object, y: object) -> bool:
+    return bool((pd.isna(x) and pd.isna(y)) or x == y)
+
+
+def matched_baselines(conds: pd.DataFrame, row: pd.Series, technique: str) -> list[str]:
+    """Baseline conditions of ``technique`` that ``row`` (a conditions() row) is compared with.
+
+    Candidates share the task and variant. For ``tamer``, candidates with the same
+    trainer and ``trainer_*`` parameters are preferred (Ĥ is trained by that trainer);
+    if none has them, all candidates are used.
+    """
+    cand = conds[(conds["task"] == row["task"]) & (conds["technique"] == technique)]
+    if "variant" in conds:
+        cand = cand[cand["variant"] == row["variant"]]
+    cand = cand[cand["condition"] != row["condition"]]
+    if technique == "tamer":
+        keys = [c for c in ("trainer", *stats.trainer_columns(conds)) if c in conds]
+        same = cand[[all(_same(b[k], row[k]) for k in keys) for _, b in cand.iterrows()]]
+        cand = same if len(same) else cand
+    return list(cand["condition"])
+
+
+def _pairs(conds: pd.DataFrame) -> Iterator[tuple[pd.Series, str]]:
+    """(condition row, baseline condition) for every comparison; baselines are not mirrored."""
+    for _, row in conds.iterrows():
+        for i, base in enumerate(BASELINES):
+            if row["technique"] in BASELINES[: i + 1]:
+                continue
+            for b in matched_baselines(conds, row, base):
+                yield row, b
+
+
+def _values(runs: pd.DataFrame, task: str, condition: str, metric: str) -> np.ndarray:
+    sel = (runs["task"] == task) & (runs["condition"] == condition)
+    return runs.loc[sel, metric].to_numpy(dtype=float)
+
+
+def _compare(a: np.ndarray, b: np.ndarray, rng: np.random.Generator,
+             confidence: float) -> dict[str, float]:
+    w = stats.welch(a, b, confidence=confidence)
+    lo, hi = stats.a12_bootstrap_ci(a, b, rng, confidence)
+    return dict(n=a.size, n_base=b.size, mean=a.mean(), mean_base=b.mean(), diff=w.diff,
+                ci_low=w.low, ci_high=w.high, t=w.t, df=w.df, p=w.p,
+                hedges_g=stats.hedges_g(a, b), a12=stats.a12(a, b), a12_low=lo, a12_high=hi,
+                bm_p=stats.brunner_munzel_p(a, b))
+
+
+def comparisons(runs: pd.DataFrame, rng: np.random.Generator, alpha: float = 0.05,
+                confidence: float = 0.95) -> pd.DataFrame:
+    """Every condition against each matched baseline, per task and metric.
+
+    Two-sided Welch test with the CI of the difference (condition - baseline), Hedges' g,
+    A12 (with a display-only bootstrap CI drawn from ``rng``) and Brunner-Munzel p.
+    ``p_holm``/``significant``: Holm correction within each family (task x metric x
+    baseline condition) at ``alpha``.
+    """
+    conds = conditions(runs)
+    rows = []
+    for row, base in _pairs(conds):
+        for metric in stats.METRICS:
+            a = _values(runs, row["task"], row["condition"], metric)
+            b = _values(runs, row["task"], base, metric)
+            rows.append(dict(task=row["task"], metric=metric, baseline=base,
+                             condition=row["condition"], technique=row["technique"],
+                             **_compare(a, b, rng, confidence)))
+    out = pd.DataFrame(rows)
+    if out.empty:
+        return out
+    families = out.groupby(["task", "metric", "baseline"], sort=False)
+    return pd.concat([_holm_family(fam, alpha) for _, fam in families], ignore_index=True)
+
+
+def _holm_family(fam: pd.DataFrame, alpha: float) -> pd.DataFrame:
+    reject, adj = stats.holm(fam["p"], alpha)
+    return fam.assign(family_size=len(fam), p_holm=adj, significant=reject)
+
+
+def full_success(runs: pd.DataFrame, alpha: float = 0.05) -> pd.DataFrame:
+    """The paper's full-success test per non-baseline condition with both baselines matched.
+
+    Intersection-union test of four one-sided Welch tests (condition > SARSA-only and
+    > TAMER-only, on mean reward and end-run reward), each at ``alpha``, no correction.
+    Empty when a task lacks either baseline.
+    """
+    conds = conditions(runs)
+    rows = []
+    for _, row in conds[~conds["technique"].isin(BASELINES)].iterrows():
+        for s in matched_baselines(conds, row, "sarsa"):
+            for t in matched_baselines(conds, row, "tamer"):
+                rows.append(_success_row(runs, row, s, t, alpha))
+    return pd.DataFrame(rows)
+
+
+def _success_row(runs: pd.DataFrame, row: pd.Series, sarsa: str, tamer: str,
+                 alpha: float) -> dict[str, object]:
+    out: dict[str, object] = dict(task=row["task"], condition=row["condition"],
+                                  technique=row["technique"], sarsa=sarsa, tamer=tamer)
+    for base_name, base in (("sarsa", sarsa), ("tamer", tamer)):
+        for metric in stats.METRICS:
+            a = _values(runs, row["task"], row["condition"], metric)
+            b = _values(runs, row["task"], base, metric)
+            out[f"p_{metric}_{base_name}"] = stats.welch(a, b, alternative="greater").p
+    out["full_success"] = stats.intersection_union(
+        [v for k, v in out.items() if k.startswith("p_")], alpha)
+    return out
+
+
+def power_notes(runs: pd.DataFrame, alpha: float = 0.05, power: float = 0.8,
+                threshold: int = 20) -> pd.DataFrame:
+    """Per task and group size n < ``threshold``: the minimum detectable Cohen's d.
+
+    Two-sided two-sample t-test at ``alpha`` with ``power`` and n runs in each group
+    (``statsmodels`` TTestIndPower). Empty when every condition has >= threshold runs.
+    """
+    sizes = conditions(runs)[["task", "n"]].drop_duplicates()
+    small = sizes[sizes["n"] < threshold].sort_values(["task", "n"])
+    mde = [stats.min_detectable_effect(int(n), int(n), alpha, power) for n in small["n"]]
+    return small.assign(mde=mde).reset_index(drop=True)
+
+
+def sweep_axes(runs: pd.DataFrame) -> list[str]:
+    """Combination parameters (``beta``, ``cs``) that vary across conditions of one technique."""
+    return [ax for ax in SWEEP_AXES if ax in runs and _varies(runs, ax)]
+
+
+def robustness_axes(runs: pd.DataFrame) -> list[str]:
+    """Numeric ``trainer_*`` parameters that vary across conditions of one technique."""
+    cols = [c for c in stats.trainer_columns(runs) if pd.api.types.is_numeric_dtype(runs[c])]
+    return [c for c in cols if _varies(runs, c)]
+
+
+def _varies(runs: pd.DataFrame, col: str) -> bool:
+    return bool((runs.groupby(["task", "technique"])[col].nunique() > 1).any())

@@ -1,0 +1,245 @@
+"""Pure statistics of a study: per-run metrics, interval estimates, tests and effect sizes.
+
+Data convention (restated in each docstring): the *episode frame* has one row per
+episode (the columns of DESIGN.md §Contracts); the *run frame* has one row per run
+with the run's descriptors and one scalar per metric (``mean_reward``, ``end_reward``).
+The run is the unit of analysis (REFERENCE.md §Statistics). Array functions take
+``scores`` as a runs x episodes array, or one run's episodes as a 1-D array.
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Mapping, Sequence
+from typing import NamedTuple
+
+import numpy as np
+import pandas as pd
+from scipy import stats
+from statsmodels.stats.meta_analysis import effectsize_smd
+from statsmodels.stats.multitest import multipletests
+from statsmodels.stats.power import TTestIndPower
+
+METRICS: dict[str, str] = {
+    "mean_reward": "mean reward over the run",
+    "end_reward": "end-run reward",
+}
+END_WINDOW: dict[str, int] = {"mountain_car": 10, "cart_pole": 5}
+"""End-run window (last k episodes) per task, as in the paper (REFERENCE.md §Protocol)."""
+
+RUN_COLUMNS = ("study", "condition", "seed", "replicate", "task", "variant", "technique",
+               "mode", "beta", "cs", "trainer", "train_start", "train_episodes")
+
+
+class Interval(NamedTuple):
+    """A point estimate with the bounds of its interval."""
+
+    estimate: float
+    low: float
+    high: float
+
+
+class Welch(NamedTuple):
+    """Welch's t-test of mean(a) - mean(b) with the CI of the difference."""
+
+    diff: float
+    low: float
+    high: float
+    t: float
+    df: float
+    p: float
+
+
+def run_mean(scores: np.ndarray) -> np.ndarray:
+    """Mean reward over the whole run: mean over the last axis of runs x episodes ``scores``."""
+    return np.mean(np.asarray(scores, dtype=float), axis=-1)
+
+
+def end_run_mean(scores: np.ndarray, k: int) -> np.ndarray:
+    """End-run reward: mean of the last ``k`` episodes of runs x episodes ``scores``."""
+    if k < 1:
+        raise ValueError(f"end-run window must be >= 1 episode, got {k}")
+    return run_mean(np.asarray(scores, dtype=float)[..., -k:])
+
+
+def trainer_columns(frame: pd.DataFrame) -> list[str]:
+    """Columns of ``frame`` (episode or run frame) that hold trainer parameters (``trainer_*``)."""
+    return [c for c in frame.columns if c.startswith("trainer_")]
+
+
+def counted_episodes(episodes: pd.DataFrame) -> pd.DataFrame:
+    """Rows of the episode frame that belong to the RL run.
+
+    Sequential mode trains H-hat before the RL run and does not count those episodes
+    (paper §3), so sequential rows with ``training`` set are dropped. Simultaneous
+    training episodes are counted and kept.
+    """
+    if "training" not in episodes or "mode" not in episodes:
+        return episodes
+    phase1 = (episodes["mode"] == "sequential") & episodes["training"].astype(bool)
+    return episodes.loc[~phase1]
+
+
+def _window(task: str, end_window: int | Mapping[str, int] | None) -> int:
+    if isinstance(end_window, int):
+        return end_window
+    return {**END_WINDOW, **(end_window or {})}.get(task, 10)
+
+
+def per_run_metrics(episodes: pd.DataFrame,
+                    end_window: int | Mapping[str, int] | None = None) -> pd.DataFrame:
+    """The run frame: one row per ``run_id`` of the episode frame.
+
+    Columns: the run's descriptors (RUN_COLUMNS and ``trainer_*`` present), ``episodes``,
+    ``end_window`` (k), ``mean_reward`` (mean over counted episodes) and ``end_reward``
+    (mean of the last k counted episodes; k from ``end_window``: an int for every task,
+    or a task -> k mapping over END_WINDOW).
+    """
+    ep = counted_episodes(episodes).sort_values(["run_id", "episode"])
+    desc = [c for c in (*RUN_COLUMNS, *trainer_columns(ep)) if c in ep.columns]
+    groups = ep.groupby("run_id", sort=True)
+    runs = groups[desc].first()
+    runs["episodes"] = groups.size()
+    runs["end_window"] = [_window(t, end_window) for t in runs["task"]]
+    rewards = groups["reward"].apply(lambda s: s.to_numpy(dtype=float))
+    runs["mean_reward"] = [float(run_mean(r)) for r in rewards]
+    runs["end_reward"] = [float(end_run_mean(r, k)) for r, k in zip(rewards, runs["end_window"],
+                                                                      strict=True)]
+    return runs.reset_index()
+
+
+def mean_ci(x: Sequence[float], confidence: float = 0.95) -> Interval:
+    """Mean of ``x`` (one value per run) with its Student-t confidence interval."""
+    x = np.asarray(x, dtype=float)
+    if x.size < 2:
+        m = float(x.mean()) if x.size else np.nan
+        return Interval(m, np.nan, np.nan)
+    with np.errstate(all="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        ci = stats.ttest_1samp(x, 0.0).confidence_interval(confidence)
+    return Interval(float(x.mean()), float(ci.low), float(ci.high))
+
+
+def curve_summary(episodes: pd.DataFrame, band: str = "ci",
+                  confidence: float = 0.95) -> pd.DataFrame:
+    """Learning curves: per (task, mode, technique, beta, cs, condition, episode) the mean reward.
+
+    ``low``/``high`` bound a Student-t ``confidence`` interval (``band="ci"``) or
+    mean -/+ one standard error (``band="se"``, about a 68% interval). Input is the
+    episode frame; counted episodes only.
+    """
+    if band not in ("ci", "se"):
+        raise ValueError(f"band must be 'ci' or 'se', got {band!r}")
+    keys = [k for k in ("task", "mode", "technique", "beta", "cs", "condition", "episode")
+            if k in episodes]
+    g = counted_episodes(episodes).groupby(keys, sort=True, dropna=False)["reward"]
+    out = g.agg(["mean", "sem", "count"]).reset_index()
+    half = out["sem"]
+    if band == "ci":  # as ttest_1samp's interval; zero spread gives a zero-width band
+        half = half * stats.t.ppf(0.5 + confidence / 2, (out["count"] - 1).where(out["count"] > 1))
+    out["low"], out["high"] = out["mean"] - half, out["mean"] + half
+    return out
+
+
+def summarize(runs: pd.DataFrame, by: Sequence[str], confidence: float = 0.95) -> pd.DataFrame:
+    """Per group of the run frame and per metric: runs ``n``, ``mean``, ``low``, ``high`` (t-CI).
+
+    Long format: columns ``[*by, metric, n, mean, low, high]``; groups with missing
+    keys (e.g. ``trainer_*`` of a run without trainer) are kept.
+    """
+    rows = []
+    for key, grp in runs.groupby(list(by), sort=True, dropna=False):
+        for metric in METRICS:
+            iv = mean_ci(grp[metric], confidence)
+            rows.append((*key, metric, len(grp), iv.estimate, iv.low, iv.high))
+    return pd.DataFrame(rows, columns=[*by, "metric", "n", "mean", "low", "high"])
+
+
+def welch(a: Sequence[float], b: Sequence[float], alternative: str = "two-sided",
+          confidence: float = 0.95) -> Welch:
+    """Welch's t-test of mean(a) - mean(b) (``scipy.stats.ttest_ind(equal_var=False)``).
+
+    ``alternative="greater"`` tests mean(a) > mean(b); the CI then is one-sided.
+    Degenerate samples (n < 2 or zero variance in both) give NaN statistics.
+    """
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    with np.errstate(all="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        res = stats.ttest_ind(a, b, equal_var=False, alternative=alternative)
+        ci = res.confidence_interval(confidence)
+    t, p = float(res.statistic), float(res.pvalue)
+    low, high = (np.nan, np.nan) if np.isnan(t) else (float(ci.low), float(ci.high))
+    return Welch(float(a.mean() - b.mean()), low, high, t, float(res.df), p)
+
+
+def hedges_g(a: Sequence[float], b: Sequence[float]) -> float:
+    """Hedges' g of a vs b: pooled-SD standardised mean difference x (1 - 3 / (4(n1+n2) - 9))."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    with np.errstate(all="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # n < 2: NaN
+        g, _ = effectsize_smd(a.mean(), a.std(ddof=1), a.size, b.mean(), b.std(ddof=1), b.size)
+    return float(g)
+
+
+def a12(a: Sequence[float], b: Sequence[float]) -> float:
+    """Vargha-Delaney A12 = P(a > b) + 0.5 P(a = b) = Mann-Whitney U of ``a`` / (n1 n2)."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    return float(stats.mannwhitneyu(a, b).statistic / (a.size * b.size))
+
+
+def _a12_stat(a: np.ndarray, b: np.ndarray, axis: int = -1) -> np.ndarray:
+    u = stats.mannwhitneyu(a, b, axis=axis, method="asymptotic").statistic
+    return u / (a.shape[axis] * b.shape[axis])
+
+
+def a12_bootstrap_ci(a: Sequence[float], b: Sequence[float], rng: np.random.Generator,
+                     confidence: float = 0.95, n_resamples: int = 2000) -> tuple[float, float]:
+    """Percentile bootstrap CI of A12 (runs resampled within each group); for display only.
+
+    NaN bounds when a group has fewer than two runs (``rng`` is then not drawn from).
+    """
+    data = (np.asarray(a, dtype=float), np.asarray(b, dtype=float))
+    if min(x.size for x in data) < 2:
+        return np.nan, np.nan
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = stats.bootstrap(data, _a12_stat, n_resamples=n_resamples, vectorized=True,
+                              confidence_level=confidence, method="percentile", rng=rng)
+    return float(res.confidence_interval.low), float(res.confidence_interval.high)
+
+
+def brunner_munzel_p(a: Sequence[float], b: Sequence[float]) -> float:
+    """Two-sided Brunner-Munzel p-value (``scipy.stats.brunnermunzel``).
+
+    NaN when the groups are completely separated or constant (variance estimate 0).
+    """
+    with np.errstate(all="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return float(stats.brunnermunzel(a, b).pvalue)
+
+
+def holm(pvalues: Sequence[float], alpha: float = 0.05) -> tuple[np.ndarray, np.ndarray]:
+    """Holm correction of one family: (reject, adjusted p). NaN p-values stay NaN, not rejected."""
+    p = np.asarray(pvalues, dtype=float)
+    reject, adj = np.zeros(p.size, dtype=bool), np.full(p.size, np.nan)
+    ok = ~np.isnan(p)
+    if ok.any():
+        reject[ok], adj[ok], _, _ = multipletests(p[ok], alpha=alpha, method="holm")
+    return reject, adj
+
+
+def intersection_union(pvalues: Sequence[float], alpha: float = 0.05) -> bool:
+    """Intersection-union test: reject the union null iff every test rejects at ``alpha``.
+
+    No multiplicity correction is needed or applied; a NaN p-value never rejects.
+    """
+    p = np.asarray(pvalues, dtype=float)
+    return bool(p.size > 0 and np.all(p < alpha))
+
+
+def min_detectable_effect(n1: int, n2: int, alpha: float = 0.05, power: float = 0.8) -> float:
+    """Smallest Cohen's d a two-sided two-sample t-test detects with ``power`` at n1, n2."""
+    if min(n1, n2) < 2:
+        return np.nan
+    return float(TTestIndPower().solve_power(effect_size=None, nobs1=n1, ratio=n2 / n1,
+                                             alpha=alpha, power=power))

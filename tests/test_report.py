@@ -1,0 +1,150 @@
+"""The rendered report of small synthetic studies with a built-in effect."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from tamerbench import cli
+from tamerbench.report.render import build_report
+
+PNG = b"\x89PNG\r\n\x1a\n"
+MANIFEST = dict(study="synth", study_text='[study]\nname = "synth"\n', study_hash="abc123",
+                package_version="0.1.0", git_commit="deadbeef", started="2024-01-01T00:00:00",
+                finished="2024-01-01T00:01:00", backend="serial")
+
+
+def _conditions(techniques, betas, mistakes):
+    """(condition, technique, beta, trainer_mistake_prob or NaN)."""
+    base = [(t, 0.0) for t in techniques] + [("action_biasing", b) for b in betas]
+    for tech, beta in base:
+        label = tech if beta == 0.0 else f"{tech} b={beta:g}"
+        if tech == "sarsa" or mistakes is None:
+            yield label, tech, beta, np.nan
+        else:
+            yield from ((f"{label} m={m:g}", tech, beta, m) for m in mistakes)
+
+
+def synth(tasks=("mountain_car",), betas=(1.0, 2.0), runs=6, episodes=30, mistakes=None,
+          techniques=("sarsa", "tamer"), seed=0):
+    """Episode frame: baselines + action biasing per beta; action biasing is clearly better."""
+    rng = np.random.default_rng(seed)
+    frames = []
+    for task in tasks:
+        for cond, tech, beta, mistake in _conditions(techniques, betas, mistakes):
+            lift = {"sarsa": 0.0, "tamer": 5.0}.get(tech, 20.0 + 5.0 * beta)
+            lift *= 1.0 - np.nan_to_num(mistake)
+            for r in range(runs):
+                ep = np.arange(1, episodes + 1)
+                frames.append(pd.DataFrame(dict(
+                    study="synth", condition=cond, run_id=f"{task}-{cond}-{r}".replace(" ", ""),
+                    seed=r, replicate=r, task=task, variant="rl-library", technique=tech,
+                    mode="sequential", beta=beta, cs=0.0,
+                    trainer="none" if tech == "sarsa" else "oracle", train_start=1,
+                    train_episodes=0, episode=ep, trainer_mistake_prob=mistake,
+                    reward=-200.0 + 3.0 * ep + lift + rng.normal(0, 5, episodes), steps=100,
+                    feedback_events=0, training=False, mean_beta=beta)))
+    frame = pd.concat(frames, ignore_index=True)
+    return frame if mistakes else frame.drop(columns="trainer_mistake_prob")
+
+
+@pytest.fixture(scope="module")
+def report(tmp_path_factory):
+    out = tmp_path_factory.mktemp("report")
+    build_report(synth(), MANIFEST, out)
+    return out, (out / "report.md").read_text(), (out / "report.html").read_text()
+
+
+def test_report_tables_have_their_headers_and_condition_rows(report):
+    _, md, _ = report
+    assert "### Per-condition results" in md
+    assert "| condition | technique | beta | trainer | runs | mean reward over the run (95% CI) " \
+           "| end-run reward (last 10 episodes) (95% CI) |" in md
+    for cond in ("sarsa", "tamer", "action_biasing b=1", "action_biasing b=2"):
+        assert f"| {cond} | " in md
+    assert "#### mean reward over the run: conditions vs baseline 'sarsa'" in md
+    assert "#### end-run reward (last 10 episodes): conditions vs baseline 'tamer'" in md
+    assert "| p (Holm) | significant (Holm) | Hedges' g | A12 (95% bootstrap CI) |" in md
+    assert "Significant after correction: action_biasing b=1, action_biasing b=2." in md
+
+
+def test_full_success_power_note_and_provenance(report):
+    _, md, _ = report
+    full = md.split("### Full success")[1].split("###")[0]
+    assert "| action_biasing b=1 | <0.001 | <0.001 | <0.001 | <0.001 | yes |" in full
+    assert "Power note" in md and "n = 6: d >= 1.80" in md
+    assert md.index("## Study file and provenance") > md.index("### Full success")
+    assert 'name = "synth"' in md and "| git_commit | deadbeef |" in md
+
+
+def test_figures_are_written_and_embedded(report):
+    out, md, page = report
+    names = sorted(p.name for p in (out / "figures").glob("*.png"))
+    assert names == ["curves_mountain_car.png", "sensitivity_beta_mountain_car.png"]
+    for name in names:
+        data = (out / "figures" / name).read_bytes()
+        assert data.startswith(PNG) and len(data) > 1000
+        assert f"(figures/{name})" in md
+    assert page.count('src="data:image/png;base64,') == 2
+    assert page.count("<img ") == 2
+    assert not list(out.rglob("*.tmp"))
+
+
+def test_no_beta_plot_without_a_beta_sweep_and_no_full_success_without_tamer(tmp_path):
+    build_report(synth(betas=(1.0,), techniques=("sarsa",)), MANIFEST, tmp_path)
+    md = (tmp_path / "report.md").read_text()
+    assert [p.name for p in (tmp_path / "figures").glob("*.png")] == ["curves_mountain_car.png"]
+    assert "Sensitivity" not in md and "### Full success" not in md
+    assert "conditions vs baseline 'sarsa'" in md and "vs baseline 'tamer'" not in md
+
+
+def test_two_tasks_se_band_and_trainer_robustness(tmp_path):
+    frame = synth(tasks=("mountain_car", "cart_pole"), betas=(1.0,), runs=6, mistakes=(0.0, 0.3))
+    build_report(frame, MANIFEST, tmp_path, band="se")
+    md = (tmp_path / "report.md").read_text()
+    names = {p.name for p in (tmp_path / "figures").glob("*.png")}
+    assert names == {"curves_mountain_car.png", "curves_cart_pole.png",
+                     "robust_trainer_mistake_prob_mountain_car.png",
+                     "robust_trainer_mistake_prob_cart_pole.png"}
+    assert "## Task: cart_pole" in md and "end-run reward (last 5 episodes) (95% CI)" in md
+    assert "band: ±1 SE" not in md and "with ±1 SE band" in md
+
+
+def _write_results(root: Path, frame: pd.DataFrame) -> Path:
+    study = root / "results" / "synth"
+    (study / "runs").mkdir(parents=True)
+    sessions = [dict(started=MANIFEST["started"], status="complete", failures=[])]
+    manifest = dict(MANIFEST, run_ids=sorted(frame["run_id"].unique()), sessions=sessions)
+    (study / "manifest.json").write_text(json.dumps(manifest))
+    for run_id, run in frame.groupby("run_id"):
+        run.to_parquet(study / "runs" / f"{run_id}.parquet", index=False)
+    return study
+
+
+def test_cli_report_writes_the_default_folder(tmp_path, monkeypatch):
+    study = _write_results(tmp_path, synth(betas=(1.0,), runs=3, episodes=12))
+    monkeypatch.chdir(tmp_path)
+    assert cli.main(["report", str(study)]) == 0
+    out = tmp_path / "reports" / "synth"
+    md = (out / "report.md").read_text()
+    assert "| run_ids | 9 item(s) |" in md and "### Execution sessions" in md
+    assert "data:image/png;base64," in (out / "report.html").read_text()
+
+
+def test_cli_report_on_an_empty_folder_is_a_one_line_user_error(tmp_path, capsys):
+    assert cli.main(["report", str(tmp_path / "nothing")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and str(tmp_path / "nothing") in err
+
+
+def test_mixed_modes_give_one_curve_figure_per_mode_and_a_cs_plot(tmp_path):
+    seq = synth(betas=(1.0,), runs=3, episodes=10)
+    sim = synth(betas=(1.0, 2.0), techniques=(), runs=3, episodes=10, seed=1)
+    sim = sim.assign(technique="control_sharing", mode="simultaneous", cs=sim["beta"], beta=0.0,
+                     condition="cs " + sim["condition"], run_id="sim" + sim["run_id"])
+    build_report(pd.concat([seq, sim]), MANIFEST, tmp_path)
+    names = {p.name for p in (tmp_path / "figures").glob("*.png")}
+    assert names == {"curves_mountain_car_sequential.png", "curves_mountain_car_simultaneous.png",
+                     "sensitivity_cs_mountain_car.png"}

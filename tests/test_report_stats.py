@@ -1,0 +1,223 @@
+"""Stats layer against values worked out by hand (see the comments for the arithmetic)."""
+
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+from scipy import stats as sps
+
+from tamerbench.report import claims, stats
+
+A = [1.0, 2.0, 3.0, 4.0]  # mean 2.5, var 5/3
+B = [3.0, 5.0, 7.0, 9.0]  # mean 6.0, var 20/3
+
+
+def test_run_mean_and_end_run_mean_on_a_runs_by_episodes_matrix():
+    scores = np.array([[1, 2, 3, 4, 5, 6], [0, 0, 0, 10, 10, 10]])
+    assert stats.run_mean(scores) == pytest.approx([3.5, 5.0])
+    assert stats.end_run_mean(scores, 2) == pytest.approx([5.5, 10.0])
+    assert stats.end_run_mean(scores[0], 1) == pytest.approx(6.0)
+    with pytest.raises(ValueError):
+        stats.end_run_mean(scores, 0)
+
+
+def _episodes(run_id, task, rewards, mode="sequential", training=None):
+    n = len(rewards)
+    return pd.DataFrame(dict(
+        run_id=run_id, task=task, condition=f"c-{run_id}", technique="sarsa", mode=mode,
+        episode=np.arange(1, n + 1), reward=np.asarray(rewards, dtype=float),
+        training=training if training is not None else [False] * n))
+
+
+def test_per_run_metrics_mean_over_run_and_task_end_windows():
+    mc = _episodes("r1", "mountain_car", np.arange(1, 13))  # 1..12
+    cp = _episodes("r2", "cart_pole", np.arange(1, 7))  # 1..6
+    frame = pd.concat([mc, cp]).sample(frac=1.0, random_state=0)  # order must not matter
+    runs = stats.per_run_metrics(frame).set_index("run_id")
+    assert runs.loc["r1", "mean_reward"] == pytest.approx(6.5)
+    assert runs.loc["r1", "end_reward"] == pytest.approx(7.5)  # mean(3..12), last 10
+    assert runs.loc["r2", "mean_reward"] == pytest.approx(3.5)
+    assert runs.loc["r2", "end_reward"] == pytest.approx(4.0)  # mean(2..6), last 5
+    runs = stats.per_run_metrics(frame, end_window=2).set_index("run_id")
+    assert runs["end_reward"].tolist() == pytest.approx([11.5, 5.5])
+    runs = stats.per_run_metrics(frame, end_window={"cart_pole": 3}).set_index("run_id")
+    assert runs["end_reward"].tolist() == pytest.approx([7.5, 5.0])
+
+
+def test_sequential_training_episodes_are_not_counted_simultaneous_ones_are():
+    seq = _episodes("s", "cart_pole", [100, 100, 1, 2, 3], training=[True, True, False, False,
+                                                                     False])
+    sim = _episodes("m", "cart_pole", [100, 100, 1, 2, 3], mode="simultaneous",
+                    training=[True, True, False, False, False])
+    runs = stats.per_run_metrics(pd.concat([seq, sim])).set_index("run_id")
+    assert runs.loc["s", "mean_reward"] == pytest.approx(2.0)
+    assert runs.loc["s", "episodes"] == 3
+    assert runs.loc["m", "mean_reward"] == pytest.approx(206 / 5)
+
+
+def test_mean_ci_is_student_t():
+    iv = stats.mean_ci(A)
+    half = 3.182446305284263 * math.sqrt(5 / 3) / 2  # t_{.975,3} * sd / sqrt(4)
+    assert iv == pytest.approx((2.5, 2.5 - half, 2.5 + half))
+    assert np.isnan(stats.mean_ci([1.0]).low)
+
+
+def test_welch_t_df_and_ci_of_the_difference():
+    w = stats.welch(A, B)
+    se = math.sqrt(5 / 12 + 20 / 12)  # sqrt(var_a/4 + var_b/4) = 5/sqrt(12)
+    df = (25 / 12) ** 2 / ((5 / 12) ** 2 / 3 + (20 / 12) ** 2 / 3)  # = 1875/425
+    assert df == pytest.approx(4.411764705882353)
+    assert w.diff == pytest.approx(-3.5)
+    assert w.t == pytest.approx(-3.5 / se)
+    assert w.df == pytest.approx(df)
+    q = sps.t.ppf(0.975, df)
+    assert (w.low, w.high) == pytest.approx((-3.5 - q * se, -3.5 + q * se))
+    assert w.p == pytest.approx(2 * sps.t.cdf(-3.5 / se, df))
+
+
+def test_welch_one_sided_halves_the_p_value():
+    two, one = stats.welch(B, A), stats.welch(B, A, alternative="greater")
+    assert one.p == pytest.approx(two.p / 2)
+    assert stats.welch(A, B, alternative="greater").p == pytest.approx(1 - two.p / 2)
+
+
+def test_welch_degenerate_samples_give_nan():
+    w = stats.welch([1.0, 1.0, 1.0], [1.0, 1.0, 1.0])
+    assert np.isnan(w.p) and np.isnan(w.low)
+
+
+def test_hedges_g_has_the_small_sample_correction():
+    d = -3.5 / math.sqrt(25 / 6)  # pooled var (3*5/3 + 3*20/3) / 6
+    assert stats.hedges_g(A, B) == pytest.approx(d * (1 - 3 / (4 * 8 - 9)))
+    assert stats.hedges_g(A, B) == pytest.approx(-1.4909942, abs=1e-6)
+
+
+def test_a12_counts_ties_as_half():
+    # a=1: 0 wins; a=2: two ties vs 2 -> 1; a=3: beats 2, 2 -> 2; total 3 of 9 pairs
+    assert stats.a12([1, 2, 3], [2, 2, 4]) == pytest.approx(1 / 3)
+    assert stats.a12([5, 6], [1, 2]) == 1.0
+    assert stats.a12([1, 1], [1, 1]) == 0.5
+
+
+def test_a12_bootstrap_uses_the_generator():
+    a, b = np.arange(12.0), np.arange(12.0) + 2.5
+    rng = np.random.default_rng(1)
+    before = rng.bit_generator.state
+    ci1 = stats.a12_bootstrap_ci(a, b, rng, n_resamples=99)
+    assert rng.bit_generator.state != before
+    assert ci1 == stats.a12_bootstrap_ci(a, b, np.random.default_rng(1), n_resamples=99)
+    assert ci1 != stats.a12_bootstrap_ci(a, b, np.random.default_rng(2), n_resamples=99)
+    assert 0.0 <= ci1[0] <= stats.a12(a, b) <= ci1[1] <= 1.0
+
+
+def test_brunner_munzel_identical_groups_and_complete_separation():
+    assert stats.brunner_munzel_p(A, A) == pytest.approx(1.0)
+    assert np.isnan(stats.brunner_munzel_p(A, [10.0, 11.0, 12.0, 13.0]))
+
+
+def test_holm_on_a_hand_example():
+    # sorted 0.01, 0.03, 0.04, 0.2 -> x4, x3, x2, x1 = 0.04, 0.09, 0.08->0.09 (monotone), 0.2
+    reject, adj = stats.holm([0.01, 0.04, 0.03, 0.2])
+    assert adj == pytest.approx([0.04, 0.09, 0.09, 0.2])
+    assert reject.tolist() == [True, False, False, False]
+    reject, adj = stats.holm([0.01, np.nan, 0.02])  # NaN leaves the family: m = 2
+    assert adj[[0, 2]] == pytest.approx([0.02, 0.02]) and np.isnan(adj[1])
+    assert reject.tolist() == [True, False, True]
+
+
+def test_intersection_union_needs_every_test_to_reject():
+    assert stats.intersection_union([0.01, 0.02, 0.03, 0.049])
+    assert not stats.intersection_union([0.01, 0.02, 0.03, 0.06])
+    assert not stats.intersection_union([0.01, 0.02, 0.03, np.nan])
+    assert not stats.intersection_union([0.01, 0.02, 0.03, 0.05])  # p must be below alpha
+    assert not stats.intersection_union([])
+
+
+def test_min_detectable_effect_matches_the_reference_numbers():
+    assert stats.min_detectable_effect(40, 40) == pytest.approx(0.63, abs=0.01)
+    assert stats.min_detectable_effect(12, 12) == pytest.approx(1.2, abs=0.01)
+    assert np.isnan(stats.min_detectable_effect(1, 5))
+
+
+def test_curve_summary_bands():
+    frame = pd.concat([_episodes("r1", "cart_pole", [1, 3]), _episodes("r2", "cart_pole", [3, 5])])
+    frame["condition"] = "c"
+    se = stats.curve_summary(frame, band="se")
+    assert se["mean"].tolist() == [2.0, 4.0]
+    assert se["low"].tolist() == pytest.approx([1.0, 3.0])  # sd sqrt(2) / sqrt(2) = 1
+    ci = stats.curve_summary(frame, band="ci")
+    assert ci["high"].tolist() == pytest.approx([2 + 12.706204736, 4 + 12.706204736])
+    frame.loc[frame["episode"] == 2, "reward"] = 7.0  # no spread: zero-width band, not NaN
+    assert stats.curve_summary(frame)["high"].iloc[1] == 7.0
+    with pytest.raises(ValueError):
+        stats.curve_summary(frame, band="sd")
+
+
+def _runs(spec):
+    """Run frame from {(condition, technique, beta): (mean rewards, end rewards)}."""
+    rows = []
+    for (cond, tech, beta), (means, ends) in spec.items():
+        for i, (m, e) in enumerate(zip(means, ends, strict=True)):
+            rows.append(dict(run_id=f"{cond}{i}", task="cart_pole", variant="gym", condition=cond,
+                             technique=tech, beta=beta, cs=0.0, trainer="t", mode="sequential",
+                             mean_reward=m, end_reward=e))
+    return pd.DataFrame(rows)
+
+
+LOW, MID, HIGH = [1.0, 2.0, 3.0, 2.0], [5.0, 6.0, 7.0, 6.0], [10.0, 11.0, 12.0, 11.0]
+
+
+def test_full_success_is_an_intersection_union_of_four_one_sided_tests():
+    runs = _runs({("s", "sarsa", 0.0): (LOW, LOW), ("t", "tamer", 0.0): (MID, MID),
+                  ("ab", "action_biasing", 1.0): (HIGH, HIGH),
+                  ("rs", "reward_shaping", 1.0): (HIGH, MID)})  # ties TAMER at end of run
+    fs = claims.full_success(runs).set_index("condition")
+    assert fs.loc["ab", "full_success"] and not fs.loc["rs", "full_success"]
+    assert fs.loc["rs", "p_end_reward_tamer"] == pytest.approx(0.5)
+    assert fs.loc["rs", "p_mean_reward_sarsa"] == pytest.approx(
+        stats.welch(HIGH, LOW, alternative="greater").p)
+    assert claims.full_success(runs[runs["technique"] != "tamer"]).empty
+
+
+def test_comparisons_families_and_holm():
+    runs = _runs({("s", "sarsa", 0.0): (LOW, LOW), ("t", "tamer", 0.0): (MID, MID),
+                  ("ab1", "action_biasing", 1.0): (HIGH, HIGH),
+                  ("ab2", "action_biasing", 2.0): (LOW, LOW)})
+    comp = claims.comparisons(runs, np.random.default_rng(0))
+    sizes = comp.groupby(["metric", "baseline"])["family_size"].first()
+    assert sizes.loc[("mean_reward", "s")] == 3  # t, ab1, ab2 against SARSA-only
+    assert sizes.loc[("mean_reward", "t")] == 2  # ab1, ab2; SARSA is not mirrored
+    fam = comp[(comp["metric"] == "end_reward") & (comp["baseline"] == "s")]
+    reject, adj = stats.holm(fam["p"])
+    assert fam["p_holm"].tolist() == pytest.approx(adj.tolist())
+    assert fam.set_index("condition")["significant"].to_dict() == {
+        "t": True, "ab1": True, "ab2": False}
+
+
+def test_tamer_baseline_is_matched_on_trainer_parameters():
+    runs = _runs({("s", "sarsa", 0.0): (LOW, LOW), ("t1", "tamer", 0.0): (MID, MID),
+                  ("t2", "tamer", 0.0): (MID, MID), ("ab1", "action_biasing", 1.0): (HIGH, HIGH),
+                  ("ab2", "action_biasing", 1.0): (HIGH, HIGH)})
+    runs["trainer_mistake_prob"] = runs["condition"].map({"t1": 0.1, "ab1": 0.1, "t2": 0.3,
+                                                          "ab2": 0.3})
+    conds = claims.conditions(runs).set_index("condition", drop=False)
+    assert claims.matched_baselines(conds, conds.loc["ab2"], "tamer") == ["t2"]
+    assert claims.matched_baselines(conds, conds.loc["ab1"], "sarsa") == ["s"]
+    assert claims.robustness_axes(runs) == ["trainer_mistake_prob"]
+    assert claims.sweep_axes(runs) == []
+
+
+def test_sweep_axes_when_beta_varies_within_a_technique():
+    runs = _runs({("s", "sarsa", 0.0): (LOW, LOW), ("ab1", "action_biasing", 1.0): (HIGH, HIGH),
+                  ("ab2", "action_biasing", 2.0): (LOW, LOW)})
+    assert claims.sweep_axes(runs) == ["beta"]
+    assert claims.sweep_axes(runs[runs["condition"] != "ab2"]) == []
+
+
+def test_power_notes_only_below_twenty_runs():
+    runs = _runs({("s", "sarsa", 0.0): (LOW, LOW), ("t", "tamer", 0.0): (MID, MID)})
+    notes = claims.power_notes(runs)
+    assert notes["n"].tolist() == [4]
+    assert notes["mde"].iloc[0] == pytest.approx(stats.min_detectable_effect(4, 4))
+    assert claims.power_notes(runs, threshold=4).empty
