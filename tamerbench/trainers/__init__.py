@@ -4,4 +4,4 @@
 "none" means the run has no trainer (SARSA-only runs, or a fixed Ĥ).
 """
 
-PRESET_NAMES: tuple[str, ...] = ("none",)
+PRESET_NAMES: tuple[str, ...] = ("none", "knox-handcoded")
