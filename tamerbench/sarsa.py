@@ -1,14 +1,20 @@
 """Linear SARSA(lambda) on sparse RBF features (Sutton & Barto; paper §2.1).
 
-Weights ``w`` hold one block per action (``features.RBF.block`` entries each). The
-eligibility traces are stored sparsely: a dense value array plus the list of weight
-indices whose trace is non-zero, so a step costs O(active traces), not O(weights).
-Traces that decay below ``tol`` are dropped (treated as zero).
-
-Update per transition (s, a, r, s', a'):
-``delta = r + gamma * Q'(s', a') - Q'(s, a)`` (no bootstrap when s' is terminal), then
+Update per transition (s, a, r, s', a'): raise the traces of (s, a)'s features, then
+``delta = r + gamma * Q'(s', a') - Q'(s, a)`` (no bootstrap when s' is terminal),
 ``w += alpha * delta * e`` and ``e *= gamma * lambda``. ``Q'`` is Q, or Q + beta*H-hat
-under Q augmentation (paper §3.1); traces are set before the weight update.
+under Q augmentation (paper §3.1). Replacing traces set ``e = max(e, phi)``,
+accumulating traces ``e += phi``.
+
+Exact traces in O(active features) per step. Between two raises a trace decays
+geometrically, so every trace is ``e_j(t) = c_j * p_t`` with one shared factor
+``p_t = (gamma*lambda)**(t - t0)``. The weights are stored as ``w_j = u_j + c_j * S``
+with ``S = sum_t alpha * delta_t * p_t``: a TD update of *all* weights is the scalar
+``S += alpha * delta * p_t``; raising a trace changes ``c_j`` and compensates ``u_j``
+so ``w_j`` is unchanged. When ``p_t`` falls below ``RENORM_AT`` (every ~50 steps for
+gamma*lambda = 0.84) the state is folded back (``u = w, c *= p, S = 0, p = 1``), an
+O(weights) pass that keeps the rounding error near 1e-12 relative. No trace is ever
+truncated: the result equals dense traces up to rounding.
 """
 
 from __future__ import annotations
@@ -20,103 +26,111 @@ from numba import njit
 
 REPLACING = 0
 ACCUMULATING = 1
+#: Fold the lazy representation back into plain weights once p_t drops below this.
+RENORM_AT = 1e-4
 
 
-class Traces(NamedTuple):
-    """Sparse eligibility traces over ``n`` weights.
+class Learner(NamedTuple):
+    """Linear action values with lazily applied eligibility traces.
 
     Attributes:
-        e: Trace value per weight (zero where inactive).
-        idx: ``idx[:count[0]]`` are the weights with an active trace.
-        pos: Position of each weight in ``idx``, or -1.
-        count: One-element array holding the number of active traces.
+        u: Per-weight offset; the weight is ``u + c * S``.
+        c: Per-weight trace coefficient; the trace is ``c * p``.
+        scalars: ``[S, p, decay]`` with decay = gamma * lambda.
     """
 
-    e: np.ndarray
-    idx: np.ndarray
-    pos: np.ndarray
-    count: np.ndarray
+    u: np.ndarray
+    c: np.ndarray
+    scalars: np.ndarray
 
 
-def make_traces(n: int) -> Traces:
-    """Empty traces for ``n`` weights."""
-    return Traces(np.zeros(n), np.zeros(n, np.int64), np.full(n, -1, np.int64),
-                  np.zeros(1, np.int64))
-
-
-@njit(cache=True)
-def trace_set(tr: Traces, j: int, value: float, mode: int) -> None:
-    """Raise weight ``j``'s trace: replacing ``e = max(e, value)``, accumulating ``e += value``."""
-    if tr.pos[j] < 0:
-        tr.pos[j] = tr.count[0]
-        tr.idx[tr.count[0]] = j
-        tr.count[0] += 1
-        tr.e[j] = value
-    elif mode == ACCUMULATING:
-        tr.e[j] += value
-    elif value > tr.e[j]:
-        tr.e[j] = value
+def make_learner(w0: np.ndarray, decay: float) -> Learner:
+    """A learner starting from weights ``w0`` with no traces; ``decay = gamma * lambda``."""
+    return Learner(np.array(w0, dtype=np.float64), np.zeros(w0.shape[0]),
+                   np.array([0.0, 1.0, decay]))
 
 
 @njit(cache=True)
-def trace_zero(tr: Traces, j: int) -> None:
-    """Set weight ``j``'s trace to zero (it stays listed until the next sweep)."""
-    if tr.pos[j] >= 0:
-        tr.e[j] = 0.0
+def weights(lr: Learner) -> np.ndarray:
+    """The current weight vector (a copy)."""
+    return lr.u + lr.c * lr.scalars[0]
 
 
 @njit(cache=True)
-def trace_clear(tr: Traces) -> None:
-    """Remove every trace (episode end)."""
-    for m in range(tr.count[0]):
-        j = tr.idx[m]
-        tr.e[j] = 0.0
-        tr.pos[j] = -1
-    tr.count[0] = 0
+def fold(lr: Learner, clear: bool) -> None:
+    """Fold the lazy state into ``u``; with ``clear`` also remove every trace."""
+    s, p = lr.scalars[0], lr.scalars[1]
+    for j in range(lr.u.shape[0]):
+        lr.u[j] += lr.c[j] * s
+        lr.c[j] = 0.0 if clear else lr.c[j] * p
+    lr.scalars[0] = 0.0
+    lr.scalars[1] = 1.0
 
 
 @njit(cache=True)
-def update_and_decay(w: np.ndarray, tr: Traces, step: float, decay: float, tol: float) -> None:
-    """``w += step * e`` then ``e *= decay``; traces falling below ``tol`` are dropped."""
-    m = 0
-    while m < tr.count[0]:
-        j = tr.idx[m]
-        w[j] += step * tr.e[j]
-        tr.e[j] *= decay
-        if tr.e[j] < tol:
-            tr.e[j] = 0.0
-            tr.pos[j] = -1
-            last = tr.count[0] - 1
-            moved = tr.idx[last]
-            tr.idx[m] = moved
-            tr.pos[moved] = m
-            tr.count[0] = last
-            if moved == j:
-                break
-        else:
-            m += 1
-
-
-@njit(cache=True)
-def mark_features(tr: Traces, block: int, n_state: int, n_actions: int, action: int,
-                  idx: np.ndarray, val: np.ndarray, k: int, bias: float, mode: int,
-                  zero_others: bool) -> None:
-    """Raise the traces of (s, action)'s active features, including the bias.
-
-    With ``zero_others`` (clean replacing traces) the same features of the other actions'
-    blocks are zeroed, as Sutton & Barto suggest for replacing traces with several actions.
-    """
+def q_value(lr: Learner, block: int, n_state: int, bias: float, action: int,
+            idx: np.ndarray, val: np.ndarray, k: int) -> float:
+    """Q(s, action) at the featurised state."""
+    u, c, s = lr.u, lr.c, lr.scalars[0]
     off = action * block
-    for j in range(k):
-        trace_set(tr, off + idx[j], val[j], mode)
-    if bias != 0.0:
-        trace_set(tr, off + n_state, bias, mode)
-    if zero_others:
-        for b in range(n_actions):
-            if b != action:
-                for j in range(k):
-                    trace_zero(tr, b * block + idx[j])
-                trace_zero(tr, b * block + n_state)
+    jb = off + n_state
+    total = (u[jb] + c[jb] * s) * bias
+    for m in range(k):
+        j = off + idx[m]
+        total += (u[j] + c[j] * s) * val[m]
+    return total
+
+
+@njit(cache=True)
+def q_values(lr: Learner, block: int, n_state: int, bias: float, n_actions: int,
+             idx: np.ndarray, val: np.ndarray, k: int, out: np.ndarray) -> None:
+    """Write Q(s, a) for every action at the featurised state into ``out``."""
+    for a in range(n_actions):
+        out[a] = q_value(lr, block, n_state, bias, a, idx, val, k)
+
+
+@njit(cache=True)
+def raise_traces(lr: Learner, block: int, n_state: int, bias: float, action: int,
+                 idx: np.ndarray, val: np.ndarray, k: int, mode: int) -> None:
+    """Raise the traces of (s, action)'s active features and its bias feature."""
+    u, c, s, p = lr.u, lr.c, lr.scalars[0], lr.scalars[1]
+    off = action * block
+    inv = 1.0 / p
+    for m in range(k + 1):
+        if m < k:
+            j, v = off + idx[m], val[m]
+        elif bias != 0.0:
+            j, v = off + n_state, bias
+        else:
+            break
+        new = c[j] + v * inv if mode == ACCUMULATING else max(c[j], v * inv)
+        u[j] += (c[j] - new) * s
+        c[j] = new
+
+
+@njit(cache=True)
+def zero_other_traces(lr: Learner, block: int, n_state: int, n_actions: int, action: int,
+                      idx: np.ndarray, k: int) -> None:
+    """Zero the traces of the other actions' copies of these features (and their bias)."""
+    u, c, s = lr.u, lr.c, lr.scalars[0]
+    for b in range(n_actions):
+        if b == action:
+            continue
+        for m in range(k + 1):
+            j = b * block + (idx[m] if m < k else n_state)
+            u[j] += c[j] * s
+            c[j] = 0.0
+
+
+@njit(cache=True)
+def td_update(lr: Learner, step: float) -> None:
+    """``w += step * e`` for every weight, then ``e *= gamma * lambda``."""
+    p = lr.scalars[1]
+    lr.scalars[0] += step * p
+    p *= lr.scalars[2]
+    lr.scalars[1] = p
+    if p < RENORM_AT:
+        fold(lr, p == 0.0)
 
 
 @njit(cache=True)

@@ -47,9 +47,13 @@ class SarsaParams:
         rbf_per_dim: Number of RBF means per state dimension.
         rel_width: Knox's relWidth; kernel width w = (hi - lo) * rel_width / (n - 1).
         bias: Value of the per-action bias feature (0 disables it).
-        knox: Reproduce the original Java code: traces kept across episodes, replacing
-            traces that do not zero other actions' traces, ties keep the previous action,
-            and the step cap ends the episode as terminal.
+        zero_other_traces: With replacing traces, also zero the traces of the other actions'
+            features of the visited state (Sutton & Barto's option for binary features). Off by
+            default: with Knox's wide RBFs it erases most of the eligibility and mountain car
+            stops learning within 200 episodes.
+        knox: Reproduce the original Java code: traces kept across episodes, greedy ties keep
+            the previous action, the bias weight starts at ``init_weight`` (else 0), and the
+            step cap ends the episode as terminal.
         cutoff: Gaussian kernels whose value is below this are treated as zero.
     """
 
@@ -63,6 +67,7 @@ class SarsaParams:
     rbf_per_dim: int | None = None
     rel_width: float | None = None
     bias: float = 0.1
+    zero_other_traces: bool = False
     knox: bool = False
     cutoff: float = 1e-6
 

@@ -1,0 +1,178 @@
+"""``tamerbench bench``: environment steps per second of named configurations.
+
+Each configuration is a RunSpec. The compiled rows run it in this process after a warm-up
+call (so numba's compile or cache load is excluded) and report steps/s of the whole run.
+Compile time is measured separately, in a fresh subprocess whose numba cache directory is
+empty (``compile_s``), and again with the warm cache (``load_s``). The pure-Python row runs
+the same source under ``NUMBA_DISABLE_JIT=1`` in a subprocess; the gymnasium row is a
+plain Python SARSA(lambda) loop over ``gymnasium.make`` with numpy features, the usual
+way such experiments are written, for comparison.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import replace
+from typing import Any
+
+import numpy as np
+
+from tamerbench.spec import RunSpec, SarsaParams
+
+CONFIGS: dict[str, tuple[str, RunSpec]] = {
+    "mc-sarsa-8x8": ("SARSA(λ), mountain car rl-library, 8×8 RBFs",
+                     RunSpec(task="mountain_car", episodes=200,
+                             sarsa=SarsaParams(rbf_per_dim=8, rel_width=0.5))),
+    "mc-sarsa-40x40": ("SARSA(λ), mountain car rl-library, Knox's 40×40 RBFs",
+                       RunSpec(task="mountain_car", episodes=100)),
+    "cp-sarsa-4^4": ("SARSA(λ), cart pole rl-library, 4⁴ RBFs",
+                     RunSpec(task="cart_pole", episodes=300,
+                             sarsa=SarsaParams(rbf_per_dim=4, rel_width=0.5))),
+    "cp-sarsa-8^4": ("SARSA(λ), cart pole rl-library, Knox's 8⁴ RBFs",
+                     RunSpec(task="cart_pole", episodes=60)),
+}
+
+#: The configuration that is also timed on the pure-Python path (kept short).
+PURE_PYTHON = "mc-sarsa-8x8"
+
+
+def _timed_run(spec: RunSpec) -> tuple[int, float]:
+    from tamerbench.run import run
+
+    start = time.perf_counter()
+    out = run(spec)
+    return int(out["steps"].sum()), time.perf_counter() - start
+
+
+def measure(spec: RunSpec, repeats: int = 3) -> dict[str, float]:
+    """Warm up, then time ``repeats`` runs (replicates 1..repeats); best steps/s."""
+    _timed_run(replace(spec, episodes=2))
+    rates, steps_total = [], 0
+    for r in range(1, repeats + 1):
+        steps, seconds = _timed_run(replace(spec, replicate=r))
+        rates.append(steps / seconds)
+        steps_total += steps
+    return {"steps_per_s": max(rates), "median_steps_per_s": float(np.median(rates)),
+            "steps": steps_total}
+
+
+_CHILD = """
+import json, sys, time
+t0 = time.perf_counter()
+from tamerbench.bench import CONFIGS, _timed_run
+from dataclasses import replace
+spec = replace(CONFIGS[sys.argv[1]][1], episodes=int(sys.argv[2]))
+steps, seconds = _timed_run(spec)
+print(json.dumps({"steps": steps, "seconds": seconds, "total": time.perf_counter() - t0}))
+"""
+
+
+def _child(name: str, episodes: int, env: dict[str, str]) -> dict[str, float]:
+    out = subprocess.run([sys.executable, "-c", _CHILD, name, str(episodes)], env=env,
+                         capture_output=True, text=True, check=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def compile_times(name: str) -> dict[str, float]:
+    """First call of a run in a fresh process: with an empty cache, then with a warm one."""
+    with tempfile.TemporaryDirectory() as cache:
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+        cold = _child(name, 1, env)
+        warm = _child(name, 1, env)
+    return {"compile_s": cold["seconds"], "load_s": warm["seconds"]}
+
+
+def pure_python(name: str = PURE_PYTHON, episodes: int = 2) -> dict[str, float]:
+    """Steps/s of the same source under NUMBA_DISABLE_JIT=1 (short run)."""
+    res = _child(name, episodes, dict(os.environ, NUMBA_DISABLE_JIT="1"))
+    return {"steps_per_s": res["steps"] / res["seconds"], "steps": res["steps"]}
+
+
+def gymnasium_loop(n_steps: int = 20000, per_dim: int = 8, seed: int = 0) -> dict[str, float]:
+    """A typical Python SARSA(lambda) loop over gymnasium.make with numpy RBF features."""
+    import gymnasium as gym
+
+    env = gym.make("MountainCar-v0")
+    low, high = env.observation_space.low, env.observation_space.high
+    means = np.stack(np.meshgrid(*[np.linspace(-1, 1, per_dim)] * 2, indexing="ij"), -1)
+    means = means.reshape(-1, 2)
+    width = 2 * 0.5 / (per_dim - 1)
+    rng = np.random.default_rng(seed)
+
+    def phi(obs: np.ndarray) -> np.ndarray:
+        z = -1 + 2 * (obs - low) / (high - low)
+        return np.exp(-0.5 * ((means - z) ** 2).sum(1) / width)
+
+    w = np.zeros((3, means.shape[0]))
+    e = np.zeros_like(w)
+    obs, _ = env.reset(seed=seed)
+    f = phi(obs)
+    a = int(np.argmax(w @ f))
+    start = time.perf_counter()
+    for _ in range(n_steps):
+        obs, r, term, trunc, _ = env.step(a)
+        f2 = phi(obs)
+        a2 = int(rng.integers(3)) if rng.random() < 0.01 else int(np.argmax(w @ f2))
+        delta = r + (0.0 if term else w[a2] @ f2) - w[a] @ f
+        e *= 0.84
+        e[a] = np.maximum(e[a], f)
+        w += 0.1 * delta * e
+        if term or trunc:
+            obs, _ = env.reset()
+            f2, e[:] = phi(obs), 0.0
+        f, a = f2, a2
+    return {"steps_per_s": n_steps / (time.perf_counter() - start), "steps": n_steps}
+
+
+def bench(only: list[str] | None = None, quick: bool = False) -> list[dict[str, Any]]:
+    """Measure every (or the named) configuration; returns one row per configuration."""
+    rows = []
+    for name, (label, spec) in CONFIGS.items():
+        if only and name not in only:
+            continue
+        if quick:
+            spec = replace(spec, episodes=max(2, spec.episodes // 5))
+        row = {"name": name, "label": label, "path": "compiled"}
+        row.update(measure(spec, repeats=1 if quick else 3))
+        row.update(compile_times(name))
+        rows.append(row)
+    if not only or PURE_PYTHON in only:
+        rows.append({"name": PURE_PYTHON, "label": CONFIGS[PURE_PYTHON][0],
+                     "path": "pure-python (NUMBA_DISABLE_JIT=1)", **pure_python()})
+    if not only or "gymnasium-loop" in only:
+        rows.append({"name": "gymnasium-loop", "label": "Python loop over gymnasium.make, "
+                     "numpy 8×8 RBFs", "path": "python", **gymnasium_loop(5000 if quick else 20000)})
+    return rows
+
+
+def format_table(rows: list[dict[str, Any]]) -> str:
+    """Plain-text table of benchmark rows."""
+    head = f"{'configuration':<16} {'path':<34} {'steps/s':>12} {'compile s':>10} {'load s':>7}"
+    lines = [head, "-" * len(head)]
+    for r in rows:
+        comp = f"{r['compile_s']:.2f}" if "compile_s" in r else "-"
+        load = f"{r['load_s']:.2f}" if "load_s" in r else "-"
+        lines.append(f"{r['name']:<16} {r['path']:<34} {r['steps_per_s']:>12,.0f} "
+                     f"{comp:>10} {load:>7}")
+    return "\n".join(lines)
+
+
+def cli_bench(args: Any) -> int:
+    """Handler of ``tamerbench bench``."""
+    only = args.only.split(",") if args.only else None
+    if only:
+        known = set(CONFIGS) | {"gymnasium-loop"}
+        bad = [n for n in only if n not in known]
+        if bad:
+            from tamerbench.errors import UserError
+
+            raise UserError(f"--only: unknown configuration {bad[0]!r}; allowed: "
+                            + ", ".join(sorted(known)))
+    rows = bench(only, quick=args.quick)
+    print(json.dumps(rows, indent=2) if args.json else format_table(rows))
+    return 0

@@ -1,0 +1,107 @@
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from tamerbench.features import rbf_active
+from tamerbench.run import q_grid, run
+from tamerbench.sarsa import argmax_ties, make_learner, q_values
+from tamerbench.spec import RunSpec, SarsaParams, resolve
+from tamerbench.tasks import TASK_CODES, VARIANT_CODES, env_reset, env_step
+
+SHORT = RunSpec(task="mountain_car", episodes=4, sarsa=SarsaParams(rbf_per_dim=8))
+
+
+def test_records_shape_and_flags():
+    out = run(RunSpec(task="mountain_car", variant="gym", episodes=5))
+    assert list(out["episode"]) == [1, 2, 3, 4, 5]
+    assert all(len(v) == 5 for v in out.values())
+    # gymnasium's 200-step cap is a truncation, never a termination
+    capped = out["capped"]
+    assert np.all(out["truncated"] == capped)
+    assert not np.any(out["terminated"] & out["truncated"])
+    assert np.all(out["steps"][capped] == 200)
+
+
+def test_knox_cap_is_terminal():
+    out = run(RunSpec(task="mountain_car", episodes=3, sarsa=SarsaParams(rbf_per_dim=8)))
+    assert out["capped"][0] and out["steps"][0] == 500
+    assert out["terminated"][0] and not out["truncated"][0]
+
+
+def test_same_seed_same_curve_other_seed_differs():
+    a, b = run(SHORT), run(SHORT)
+    c = run(RunSpec(**{**SHORT.__dict__, "seed": 1}))
+    for key in a:
+        np.testing.assert_array_equal(a[key], b[key])
+    assert not np.array_equal(a["steps"], c["steps"]) or not np.array_equal(a["reward"], c["reward"])
+
+
+def test_compiled_and_pure_python_agree():
+    code = ("import json; from tamerbench.run import run; from tamerbench.spec import *;"
+            "o = run(RunSpec(task='mountain_car', episodes=4, sarsa=SarsaParams(rbf_per_dim=8)));"
+            "print(json.dumps([int(x) for x in o['steps']]))")
+    env = dict(os.environ, NUMBA_DISABLE_JIT="1")
+    res = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                         check=True)
+    assert json.loads(res.stdout.strip().splitlines()[-1]) == [int(x) for x in run(SHORT)["steps"]]
+
+
+@pytest.mark.slow
+def test_sarsa_learns_mountain_car():
+    """Knox's setting (40x40 RBFs, alpha 0.15, lambda 0.84, weights -10), rl-library.
+
+    Measured (seeds 0, 1, 2): first 10 episodes 389, 500, 320 steps; last 10 of 200: 111,
+    119, 105 steps.
+    """
+    for seed in range(3):
+        steps = run(RunSpec(task="mountain_car", episodes=200, seed=seed))["steps"]
+        first, last = steps[:10].mean(), steps[-10:].mean()
+        assert last < 200, (seed, first, last)
+        assert last < 0.6 * first, (seed, first, last)
+
+
+@pytest.mark.slow
+def test_sarsa_learns_cart_pole():
+    """Knox's setting (8^4 RBFs, alpha 0.05, lambda 0.86), rl-library with force noise.
+
+    Measured (seeds 0, 1, 2): first 10 episodes 12.1, 10.6, 9.7 steps; last 10 of 150: 246,
+    224, 219 steps (cap 300).
+    """
+    for seed in range(3):
+        steps = run(RunSpec(task="cart_pole", episodes=150, seed=seed))["steps"]
+        first, last = steps[:10].mean(), steps[-10:].mean()
+        assert last > 2 * first, (seed, first, last)
+
+
+def greedy_episode_lengths(weights, episodes, seed):
+    spec = resolve(RunSpec(task="mountain_car"))
+    rbf = q_grid(spec)
+    lr = make_learner(weights, 0.0)
+    rng = np.random.default_rng(seed)
+    idx, val = np.zeros(rbf.max_active, np.int64), np.zeros(rbf.max_active)
+    q = np.zeros(3)
+    lengths = []
+    task, variant = TASK_CODES["mountain_car"], VARIANT_CODES["rl-library"]
+    for _ in range(episodes):
+        state = np.zeros(2)
+        env_reset(task, variant, state, rng)
+        for t in range(1, 501):
+            k = rbf_active(rbf, state, idx, val)
+            q_values(lr, rbf.block, rbf.n_state, rbf.bias, 3, idx, val, k, q)
+            _, done = env_step(task, variant, state, argmax_ties(q, -1, False, rng), rng)
+            if done:
+                break
+        lengths.append(t)
+    return np.array(lengths)
+
+
+def test_feature_layout_matches_knox_human_model(knox_hhat_dir):
+    """H1-100 as fixed weights, greedy: measured 98.4 steps per episode (README says ~98)."""
+    weights = np.array(json.loads((knox_hhat_dir / "H1-100.model").read_text()))
+    assert weights.shape == (4803,)
+    lengths = greedy_episode_lengths(weights, 30, seed=0)
+    assert abs(lengths.mean() - 98) <= 10, lengths.mean()
