@@ -37,7 +37,7 @@ def test_same_seed_same_curve_other_seed_differs():
     c = run(RunSpec(**{**SHORT.__dict__, "seed": 1}))
     for key in a:
         np.testing.assert_array_equal(a[key], b[key])
-    assert not np.array_equal(a["steps"], c["steps"]) or not np.array_equal(a["reward"], c["reward"])
+    assert not np.array_equal(a["steps"], c["steps"])
 
 
 def test_compiled_and_pure_python_agree():
@@ -89,13 +89,13 @@ def greedy_episode_lengths(weights, episodes, seed):
     for _ in range(episodes):
         state = np.zeros(2)
         env_reset(task, variant, state, rng)
-        for t in range(1, 501):
+        steps, done = 0, False
+        while not done and steps < 500:
             k = rbf_active(rbf, state, idx, val)
             q_values(lr, rbf.block, rbf.n_state, rbf.bias, 3, idx, val, k, q)
             _, done = env_step(task, variant, state, argmax_ties(q, -1, False, rng), rng)
-            if done:
-                break
-        lengths.append(t)
+            steps += 1
+        lengths.append(steps)
     return np.array(lengths)
 
 

@@ -48,7 +48,8 @@ def test_lazy_traces_equal_dense_traces(mode, decay):
     q = np.zeros(n_actions)
     q_values(lr, block, n_state, bias, n_actions, steps[-1][1], steps[-1][2], 6, q)
     for a in range(n_actions):
-        ref = expected[a * block + steps[-1][1]] @ steps[-1][2] + expected[a * block + n_state] * bias
+        blk = expected[a * block:(a + 1) * block]
+        ref = blk[steps[-1][1]] @ steps[-1][2] + blk[n_state] * bias
         assert q[a] == pytest.approx(ref, rel=1e-9, abs=1e-9)
 
 
