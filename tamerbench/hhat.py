@@ -1,0 +1,508 @@
+"""Models of human reward, H-hat(s, a) (paper §2.2; DESIGN.md "Semantics: H-hat").
+
+TAMER learns H-hat by supervised regression on the labelled samples that credit
+assignment produces, and the TAMER-only policy is argmax_a H-hat(s, a). Three kinds,
+selected by an integer code so that compiled code can branch on them:
+
+* ``LINEAR``: a linear model of the RBF state-action features of :mod:`tamerbench.features`
+  (one block of ``rbf.block`` weights per action, bias last), trained by incremental
+  gradient descent on squared error. REFERENCE.md: learning rate 0.001, initial weights 0.
+  This is the representation of the original mountain-car models (paper §3).
+* ``KNN``: one k-nearest-neighbour model per action over the state normalised to [0, 1]
+  by given bounds, predicting the mean label of the k = max(1, floor(sqrt(N))) nearest of
+  the action's N samples (paper §3: the cart-pole H-hat "was learned by k-Nearest
+  Neighbor"; REFERENCE.md gives k). The search is exact but accelerated; see :class:`KnnModel`.
+* ``FIXED``: a frozen linear weight vector, e.g. the original human models in
+  ``../shared/data/knox-mc-hhat/`` (:func:`load_weights`). It is predicted like ``LINEAR``
+  and never updated.
+
+Everything used by the episode loop is an ``@njit`` function over arrays and NamedTuples,
+so the same source also runs as plain Python under ``NUMBA_DISABLE_JIT=1``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit
+
+from tamerbench.features import RBF, sa_value, sa_values
+
+NONE = 0
+LINEAR = 1
+KNN = 2
+FIXED = 3
+KIND_CODES = {"linear": LINEAR, "knn": KNN, "fixed": FIXED}
+
+# ----------------------------------------------------------------------------- linear
+
+
+def make_linear(rbf: RBF, n_actions: int, init_weight: float = 0.0) -> np.ndarray:
+    """Weights of a linear H-hat: ``n_actions`` blocks of ``rbf.block``, all ``init_weight``."""
+    return np.full(n_actions * rbf.block, float(init_weight))
+
+
+@njit(cache=True)
+def linear_predict(rbf: RBF, w: np.ndarray, n_actions: int, idx: np.ndarray, val: np.ndarray,
+                   k: int, out: np.ndarray) -> None:
+    """Write H-hat(s, a) = w[a-block] . phi(s) (bias included) for every action into ``out``.
+
+    ``idx[:k], val[:k]`` are the sparse state features from ``features.rbf_active``.
+    """
+    sa_values(rbf, w, n_actions, idx, val, k, out)
+
+
+@njit(cache=True)
+def linear_update(rbf: RBF, w: np.ndarray, action: int, idx: np.ndarray, val: np.ndarray,
+                  k: int, label: float, lr: float) -> float:
+    """One gradient step on squared error: ``w += lr * (label - H-hat(s, a)) * phi(s, a)``.
+
+    Only the action's block changes, its bias weight included (the bias feature's value is
+    ``rbf.bias``). TAMER's incremental regression on a credited sample (paper §2.2).
+    Returns the error ``label - H-hat(s, a)`` before the step.
+    """
+    error = label - sa_value(rbf, w, action, idx, val, k)
+    step = lr * error
+    offset = action * rbf.block
+    for j in range(k):
+        w[offset + idx[j]] += step * val[j]
+    w[offset + rbf.n_state] += step * rbf.bias
+    return error
+
+
+# ----------------------------------------------------------------------------- fixed
+
+
+def load_weights(path: str | Path, expected_len: int) -> np.ndarray:
+    """Read a frozen H-hat weight vector: a JSON array of ``expected_len`` numbers.
+
+    The format of ``../shared/data/knox-mc-hhat/*.model`` (3 actions x (1600 RBF weights +
+    1 bias) = 4803 floats, in the layout of :mod:`tamerbench.features`).
+
+    Raises:
+        ValueError: One line naming ``path`` and what was expected, if the file is missing
+            or unreadable, is not JSON, is not a list of finite numbers, or has the wrong length.
+    """
+    path = Path(path)
+    want = f"expected a JSON array of {expected_len} numbers"
+    try:
+        data = json.loads(path.read_text())
+    except OSError as exc:
+        raise ValueError(f"{path}: cannot read weight file ({exc.strerror}); {want}") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise ValueError(f"{path}: not valid JSON ({_one_line(exc)}); {want}") from None
+    if not isinstance(data, list):
+        raise ValueError(f"{path}: found a JSON {type(data).__name__}; {want}")
+    if len(data) != expected_len:
+        raise ValueError(f"{path}: found {len(data)} entries; {want}")
+    bad = next((i for i, x in enumerate(data) if not _is_number(x)), None)
+    if bad is not None:
+        raise ValueError(f"{path}: entry {bad} is {data[bad]!r}; {want}")
+    return np.asarray(data, dtype=np.float64)
+
+
+def _is_number(x: object) -> bool:
+    """Whether a JSON value is a finite int or float (``bool`` excluded)."""
+    return isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
+
+
+def _one_line(exc: Exception) -> str:
+    """An exception's message with line breaks removed."""
+    return " ".join(str(exc).split())
+
+
+# ----------------------------------------------------------------------------- k-NN
+
+
+class KnnModel(NamedTuple):
+    """Per-action k-NN samples with an exact accelerated search (plain arrays, njit-usable).
+
+    Samples of action ``a`` are ``points[a, :count[a]]`` (state normalised to [0, 1] by
+    ``low, high``, not clipped) with ``labels[a, :count[a]]``, in insertion order. Capacity
+    per action is fixed at creation (``make_knn(capacity=...)``, an upper bound the caller
+    passes, e.g. training steps); adding beyond it raises ``ValueError``.
+
+    Search: the first ``n_tree[a]`` samples are indexed by a balanced KD-tree (median
+    splits on the widest dimension, leaves of at most ``leaf_size`` samples); later samples
+    form a brute-force tail. The tree is rebuilt inside :func:`knn_add` once the tail
+    exceeds ``max(min_tail, 2 * sqrt(count))``, so both the tail and the amortised rebuild
+    cost stay O(sqrt(N)) per step. Results equal brute force exactly: distances are
+    squared Euclidean, summed in dimension order; ties in distance go to the earlier
+    sample; a subtree is skipped only if its lower bound is strictly above the k-th best.
+
+    Attributes:
+        points: (n_actions, capacity, dim) normalised sample states.
+        labels: (n_actions, capacity) sample labels.
+        count: (n_actions,) samples per action.
+        n_tree: (n_actions,) samples covered by the tree (a prefix of the samples).
+        order: (n_actions, capacity) sample indices in tree order.
+        split_dim: (n_actions, n_nodes) split dimension of each implicit-heap node.
+        split_val: (n_actions, n_nodes) split value (left child <=, right child >=).
+        box_lo: (n_actions, n_nodes, dim) lower corner of each node's bounding box.
+        box_hi: (n_actions, n_nodes, dim) upper corner.
+        low: (dim,) lower state bounds (map to 0).
+        high: (dim,) upper state bounds (map to 1).
+        leaf_size: Largest leaf.
+        min_tail: Smallest tail that triggers a rebuild.
+        heap_d: Work area: max-heap of the k best squared distances.
+        heap_i: Work area: the heap's sample indices.
+        stack: Work area: (depth, 3) node, first and end position of pending subtrees.
+        query: Work area: the normalised query state. Not thread safe; one model per run.
+    """
+
+    points: np.ndarray
+    labels: np.ndarray
+    count: np.ndarray
+    n_tree: np.ndarray
+    order: np.ndarray
+    split_dim: np.ndarray
+    split_val: np.ndarray
+    box_lo: np.ndarray
+    box_hi: np.ndarray
+    low: np.ndarray
+    high: np.ndarray
+    leaf_size: int
+    min_tail: int
+    heap_d: np.ndarray
+    heap_i: np.ndarray
+    stack: np.ndarray
+    query: np.ndarray
+
+
+def make_knn(n_actions: int, low: np.ndarray, high: np.ndarray, capacity: int,
+             leaf_size: int = 16, min_tail: int = 32) -> KnnModel:
+    """An empty k-NN H-hat for states within ``[low, high]`` and ``capacity`` samples per action.
+
+    ``capacity = 0`` gives a valid empty model (it predicts 0.0), for runs that do not use one.
+    """
+    low = np.asarray(low, dtype=np.float64)
+    high = np.asarray(high, dtype=np.float64)
+    if low.shape != high.shape or low.ndim != 1 or not np.all(high > low):
+        raise ValueError(f"k-NN bounds need high > low per dimension, got {low} and {high}")
+    if capacity < 0 or leaf_size < 1:
+        raise ValueError(f"k-NN capacity must be >= 0 and leaf_size >= 1, got {capacity}, "
+                         f"{leaf_size}")
+    dim = low.shape[0]
+    depth = 0
+    while -(-capacity // 2**depth) > leaf_size:
+        depth += 1
+    k_max = max(1, math.isqrt(capacity))
+    n_nodes = 2 ** (depth + 1)
+    return KnnModel(np.zeros((n_actions, capacity, dim)), np.zeros((n_actions, capacity)),
+                    np.zeros(n_actions, np.int64), np.zeros(n_actions, np.int64),
+                    np.zeros((n_actions, capacity), np.int64),
+                    np.zeros((n_actions, n_nodes), np.int64), np.zeros((n_actions, n_nodes)),
+                    np.zeros((n_actions, n_nodes, dim)), np.zeros((n_actions, n_nodes, dim)),
+                    low, high, int(leaf_size), int(min_tail), np.zeros(k_max),
+                    np.zeros(k_max, np.int64), np.zeros((depth + 3, 3), np.int64),
+                    np.zeros(dim))
+
+
+@njit(cache=True)
+def knn_k(n: int) -> int:
+    """Neighbours used with ``n`` samples: max(1, floor(sqrt(n))) (REFERENCE.md)."""
+    k = int(math.sqrt(n))
+    while (k + 1) * (k + 1) <= n:
+        k += 1
+    while k * k > n:
+        k -= 1
+    return max(1, k)
+
+
+@njit(cache=True)
+def knn_add(m: KnnModel, action: int, state: np.ndarray, label: float) -> None:
+    """Add the sample (state, label) to ``action``'s set; rebuild its tree when due."""
+    n = m.count[action]
+    if n >= m.points.shape[1]:
+        raise ValueError("k-NN H-hat is full: raise the capacity given to make_knn")
+    for d in range(state.shape[0]):
+        m.points[action, n, d] = (state[d] - m.low[d]) / (m.high[d] - m.low[d])
+    m.labels[action, n] = label
+    m.count[action] = n + 1
+    if n + 1 - m.n_tree[action] > max(m.min_tail, 2 * knn_k(n + 1)):
+        _rebuild(m, action)
+
+
+@njit(cache=True)
+def knn_predict(m: KnnModel, state: np.ndarray, out: np.ndarray) -> None:
+    """Write every action's H-hat: the mean label of its k nearest samples (0.0 if none).
+
+    The k labels are summed in insertion order, so the value depends only on the samples.
+    """
+    _normalise(m, state)
+    for a in range(m.count.shape[0]):
+        size = _search(m, a)
+        if size == 0:
+            out[a] = 0.0
+            continue
+        chosen = m.heap_i[:size]
+        chosen.sort()  # in place: the heap is rebuilt by every search
+        total = 0.0
+        for j in range(size):
+            total += m.labels[a, chosen[j]]
+        out[a] = total / size
+
+
+@njit(cache=True)
+def knn_neighbours(m: KnnModel, action: int, state: np.ndarray, out: np.ndarray) -> int:
+    """Write the insertion indices of ``action``'s k nearest samples, ascending; return k."""
+    _normalise(m, state)
+    size = _search(m, action)
+    m.heap_i[:size].sort()
+    out[:size] = m.heap_i[:size]
+    return size
+
+
+@njit(cache=True)
+def _normalise(m: KnnModel, state: np.ndarray) -> None:
+    """Store ``state`` mapped from [low, high] to [0, 1] in ``m.query``."""
+    for d in range(state.shape[0]):
+        m.query[d] = (state[d] - m.low[d]) / (m.high[d] - m.low[d])
+
+
+@njit(cache=True)
+def _dist2(p: np.ndarray, q: np.ndarray) -> float:
+    """Squared Euclidean distance, summed in dimension order."""
+    total = 0.0
+    for d in range(q.shape[0]):
+        diff = p[d] - q[d]
+        total += diff * diff
+    return total
+
+
+@njit(cache=True)
+def _search(m: KnnModel, a: int) -> int:
+    """Fill the heap with action ``a``'s k nearest samples to ``m.query``; return their number."""
+    n = m.count[a]
+    if n == 0:
+        return 0
+    k = knn_k(n)
+    size = _scan_tail(m.points[a], m.n_tree[a], n, m.query, m.heap_d, m.heap_i, 0, k)
+    if m.n_tree[a] > 0:
+        size = _tree_search(m.points[a], m.order[a], m.split_dim[a], m.split_val[a],
+                            m.box_lo[a], m.box_hi[a], m.n_tree[a], m.leaf_size, m.query,
+                            m.heap_d, m.heap_i, m.stack, size, k)
+    return size
+
+
+@njit(cache=True)
+def _tree_search(pts: np.ndarray, order: np.ndarray, split_dim: np.ndarray,
+                 split_val: np.ndarray, box_lo: np.ndarray, box_hi: np.ndarray, n_tree: int,
+                 leaf_size: int, q: np.ndarray, hd: np.ndarray, hi_: np.ndarray,
+                 stack: np.ndarray, size: int, k: int) -> int:
+    """Depth-first KD-tree search, nearer child first, skipping boxes beyond the k-th best.
+
+    Takes arrays rather than the model (numba passes NamedTuples by value, and loops over
+    their members compile to slower code).
+    """
+    stack[0, 0], stack[0, 1], stack[0, 2] = 0, 0, n_tree
+    top = 1
+    while top > 0:
+        top -= 1
+        node, lo, hi = stack[top, 0], stack[top, 1], stack[top, 2]
+        if size == k and _box_bound(box_lo[node], box_hi[node], q) > hd[0]:
+            continue
+        if hi - lo <= leaf_size:
+            size = _scan_leaf(pts, order, lo, hi, q, hd, hi_, size, k)
+            continue
+        mid = (lo + hi) // 2
+        if q[split_dim[node]] < split_val[node]:
+            stack[top, 0], stack[top, 1], stack[top, 2] = 2 * node + 2, mid, hi
+            stack[top + 1, 0], stack[top + 1, 1], stack[top + 1, 2] = 2 * node + 1, lo, mid
+        else:
+            stack[top, 0], stack[top, 1], stack[top, 2] = 2 * node + 1, lo, mid
+            stack[top + 1, 0], stack[top + 1, 1], stack[top + 1, 2] = 2 * node + 2, mid, hi
+        top += 2
+    return size
+
+
+@njit(cache=True)
+def _scan_tail(pts: np.ndarray, lo: int, hi: int, q: np.ndarray, hd: np.ndarray,
+               hi_: np.ndarray, size: int, k: int) -> int:
+    """Offer the samples ``lo..hi-1`` to the heap; return its size.
+
+    The heap arrays are passed, not the model: numba passes NamedTuples by value, and
+    loops over struct members compile to slower code.
+    """
+    for i in range(lo, hi):
+        d2 = _dist2(pts[i], q)
+        if size < k or d2 <= hd[0]:  # cheap rejection before the (non-inlined) call
+            size = _offer(hd, hi_, size, k, d2, i)
+    return size
+
+
+@njit(cache=True)
+def _scan_leaf(pts: np.ndarray, order: np.ndarray, lo: int, hi: int, q: np.ndarray,
+               hd: np.ndarray, hi_: np.ndarray, size: int, k: int) -> int:
+    """Offer the samples ``order[lo:hi]`` to the heap; return its size."""
+    for j in range(lo, hi):
+        i = order[j]
+        d2 = _dist2(pts[i], q)
+        if size < k or d2 <= hd[0]:
+            size = _offer(hd, hi_, size, k, d2, i)
+    return size
+
+
+@njit(cache=True)
+def _box_bound(lo: np.ndarray, hi: np.ndarray, q: np.ndarray) -> float:
+    """Squared distance from ``q`` to the box [lo, hi]; never above that of a sample in it.
+
+    The box corners are sample coordinates and rounding is monotone, so each term and the
+    sum (in the order of :func:`_dist2`) cannot exceed a contained sample's distance.
+    """
+    total = 0.0
+    for d in range(q.shape[0]):
+        gap = lo[d] - q[d] if q[d] < lo[d] else (q[d] - hi[d] if q[d] > hi[d] else 0.0)
+        total += gap * gap
+    return total
+
+
+@njit(cache=True)
+def _before(d1: float, i1: int, d2: float, i2: int) -> bool:
+    """Whether (d1, i1) is nearer than (d2, i2); equal distances favour the earlier sample."""
+    return d1 < d2 or (d1 == d2 and i1 < i2)
+
+
+@njit(cache=True)
+def _offer(hd: np.ndarray, hi: np.ndarray, size: int, k: int, d2: float, i: int) -> int:
+    """Offer sample ``i`` at squared distance ``d2`` to the k-best max-heap; return its size."""
+    if size < k:
+        j = size
+        hd[j], hi[j] = d2, i
+        while j > 0 and _before(hd[(j - 1) // 2], hi[(j - 1) // 2], hd[j], hi[j]):
+            p = (j - 1) // 2
+            hd[p], hd[j], hi[p], hi[j] = hd[j], hd[p], hi[j], hi[p]
+            j = p
+        return size + 1
+    if not _before(d2, i, hd[0], hi[0]):
+        return size
+    hd[0], hi[0] = d2, i
+    j = 0
+    while 2 * j + 1 < size:
+        c = 2 * j + 1
+        if c + 1 < size and _before(hd[c], hi[c], hd[c + 1], hi[c + 1]):
+            c += 1
+        if not _before(hd[j], hi[j], hd[c], hi[c]):
+            break
+        hd[c], hd[j], hi[c], hi[j] = hd[j], hd[c], hi[j], hi[c]
+        j = c
+    return size
+
+
+@njit(cache=True)
+def _rebuild(m: KnnModel, a: int) -> None:
+    """Index all of action ``a``'s samples in a fresh KD-tree."""
+    n = m.count[a]
+    for j in range(n):
+        m.order[a, j] = j
+    _build(m.points[a], m.order[a], m.split_dim[a], m.split_val[a], m.box_lo[a], m.box_hi[a],
+           n, m.leaf_size, m.stack)
+    m.n_tree[a] = n
+
+
+@njit(cache=True)
+def _build(pts: np.ndarray, order: np.ndarray, split_dim: np.ndarray, split_val: np.ndarray,
+           box_lo: np.ndarray, box_hi: np.ndarray, n: int, leaf_size: int,
+           stack: np.ndarray) -> None:
+    """Build the tree over ``order[:n]``: bounding boxes, median split on the widest side.
+
+    Node ``i`` covers ``order[lo:hi]``, its children ``2i+1`` and ``2i+2`` the halves
+    ``[lo, mid)`` and ``[mid, hi)`` with ``mid = (lo + hi) // 2``; nodes of at most
+    ``leaf_size`` samples are leaves.
+    """
+    stack[0, 0], stack[0, 1], stack[0, 2] = 0, 0, n
+    top = 1
+    while top > 0:
+        top -= 1
+        node, lo, hi = stack[top, 0], stack[top, 1], stack[top, 2]
+        _fill_box(pts, order, lo, hi, box_lo[node], box_hi[node])
+        if hi - lo <= leaf_size:
+            continue
+        d = np.argmax(box_hi[node] - box_lo[node])
+        mid = (lo + hi) // 2
+        _select(pts, order, lo, hi, mid, d)
+        split_dim[node], split_val[node] = d, pts[order[mid], d]
+        stack[top, 0], stack[top, 1], stack[top, 2] = 2 * node + 1, lo, mid
+        stack[top + 1, 0], stack[top + 1, 1], stack[top + 1, 2] = 2 * node + 2, mid, hi
+        top += 2
+
+
+@njit(cache=True)
+def _fill_box(pts: np.ndarray, order: np.ndarray, lo: int, hi: int, box_lo: np.ndarray,
+              box_hi: np.ndarray) -> None:
+    """Write the bounding box of the samples ``order[lo:hi]`` into ``box_lo, box_hi``."""
+    for d in range(pts.shape[1]):
+        vmin = vmax = pts[order[lo], d]
+        for j in range(lo + 1, hi):
+            v = pts[order[j], d]
+            vmin, vmax = min(vmin, v), max(vmax, v)
+        box_lo[d], box_hi[d] = vmin, vmax
+
+
+@njit(cache=True)
+def _select(pts: np.ndarray, order: np.ndarray, lo: int, hi: int, kth: int, d: int) -> None:
+    """Reorder ``order[lo:hi]`` so that keys before ``kth`` are <= its key and keys after >=.
+
+    Quickselect with median-of-three pivots and three-way partitioning, so repeated states
+    (e.g. identical start states) cost no more than distinct ones.
+    """
+    left, right = lo, hi - 1
+    while left < right:
+        a, b, c = pts[order[left], d], pts[order[(left + right) // 2], d], pts[order[right], d]
+        pivot = max(min(a, b), min(max(a, b), c))
+        lt, i, gt = left, left, right
+        while i <= gt:
+            v = pts[order[i], d]
+            if v < pivot:
+                order[lt], order[i] = order[i], order[lt]
+                lt += 1
+                i += 1
+            elif v > pivot:
+                order[gt], order[i] = order[i], order[gt]
+                gt -= 1
+            else:
+                i += 1
+        if kth < lt:
+            right = lt - 1
+        elif kth > gt:
+            left = gt + 1
+        else:
+            return
+
+
+# ----------------------------------------------------------------------------- dispatch
+
+
+@njit(cache=True)
+def predict(kind: int, rbf: RBF, w: np.ndarray, knn: KnnModel, n_actions: int,
+            state: np.ndarray, idx: np.ndarray, val: np.ndarray, k: int,
+            out: np.ndarray) -> None:
+    """Write H-hat(s, a) of every action into ``out`` for model code ``kind`` (NONE gives 0).
+
+    Linear and fixed models read the sparse features ``idx[:k], val[:k]`` of ``state``;
+    k-NN reads ``state``. Pass ``make_knn(..., capacity=0)`` or any weights when unused.
+    """
+    if kind == KNN:
+        knn_predict(knn, state, out)
+    elif kind == LINEAR or kind == FIXED:
+        linear_predict(rbf, w, n_actions, idx, val, k, out)
+    else:
+        out[:n_actions] = 0.0
+
+
+@njit(cache=True)
+def update(kind: int, rbf: RBF, w: np.ndarray, knn: KnnModel, action: int,
+           state: np.ndarray, idx: np.ndarray, val: np.ndarray, k: int, label: float,
+           lr: float) -> None:
+    """Learn one labelled sample (paper §2.2): a gradient step (LINEAR) or a new sample (KNN).
+
+    FIXED and NONE models are left unchanged.
+    """
+    if kind == LINEAR:
+        linear_update(rbf, w, action, idx, val, k, label, lr)
+    elif kind == KNN:
+        knn_add(knn, action, state, label)
