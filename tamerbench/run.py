@@ -1,13 +1,25 @@
 """THE episode loop: one :class:`~tamerbench.spec.RunSpec` in, per-episode records out.
 
-:func:`run` resolves every choice in Python (task, variant, technique, feature grids,
-seeds), turns it into integer codes and arrays, and then executes the whole run — all
-episodes — in one compiled function, :func:`_run_episodes`. Techniques, Ĥ models and
-trainers plug into the single loop in :func:`_episode`; nothing has its own copy.
+:func:`run` resolves every choice in Python (task, variant, technique, Ĥ kind, trainer,
+delay density, feature grids, seeds), turns it into integer codes and arrays, and then
+executes the whole run — all episodes — in compiled code. Techniques
+(:mod:`tamerbench.combine`), Ĥ models (:mod:`tamerbench.hhat`), trainers
+(:mod:`tamerbench.trainers`) and credit assignment (:mod:`tamerbench.credit`) plug into
+the single loop in :func:`_episode`; nothing has its own copy of it.
 
-Random streams: the run's ``SeedSequence`` (from the study seed and replicate) spawns
-independent generators for the environment, the learner's exploration, the trainer and
-Ĥ, so e.g. a technique that explores differently does not shift the start states.
+Modes (paper §3 and §4):
+
+* ``sequential``: phase 1 lets the trainer train a TAMER-only agent for
+  ``train_episodes`` episodes (skipped for a ``fixed`` Ĥ and for SARSA-only); Ĥ is then
+  frozen and phase 2 runs ``episodes`` counted episodes with beta = beta0 * d**episode
+  (constant for Q augmentation).
+* ``simultaneous``: Ĥ learns online while training is on (episodes ``train_start`` ..
+  ``train_start + train_episodes - 1``, 1-based); beta comes from the eligibility module
+  (§4.1). Every episode is counted.
+
+Random streams: the run's ``SeedSequence`` spawns independent generators for the
+environment, the learner's exploration, the trainer, Ĥ and the sequential training phase,
+so e.g. a technique that explores differently does not shift the start states.
 """
 
 from __future__ import annotations
@@ -17,12 +29,24 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
+from tamerbench import combine, hhat
+from tamerbench.credit import (
+    NOT_READY,
+    SAMPLE,
+    CreditBuffer,
+    CreditModel,
+    credit_apply_event,
+    credit_flush,
+    credit_pop_ready,
+    credit_push_step,
+    make_credit_buffer,
+    make_credit_model,
+)
 from tamerbench.features import RBF, make_rbf, rbf_active
 from tamerbench.sarsa import (
     ACCUMULATING,
     REPLACING,
     Learner,
-    egreedy,
     fold,
     make_learner,
     q_value,
@@ -31,17 +55,30 @@ from tamerbench.sarsa import (
     td_update,
     zero_other_traces,
 )
-from tamerbench.spec import RunSpec, resolve
+from tamerbench.spec import MODES, RunSpec, resolve
 from tamerbench.tasks import TASK_CODES, VARIANT_CODES, env_reset, env_step, task_info
+from tamerbench.trainers.events import (
+    TRAINER_NONE,
+    EventQueue,
+    make_queue,
+    queue_clear,
+    queue_pop_due,
+    trainer_emit,
+    trainer_preset,
+)
 
 #: Normalised feature range per task (REFERENCE.md §Features: [-1, 1] for mountain car).
 FEATURE_RANGE = {"mountain_car": (-1.0, 1.0), "cart_pole": (0.0, 1.0)}
+#: Bias feature of Ĥ's linear model (the layout of the original human models).
+HHAT_BIAS = 0.1
 
 #: Per-episode record fields returned by :func:`run`, in order.
 RECORD_FIELDS = (
     "episode", "reward", "steps", "terminated", "truncated", "capped",
-    "feedback_events", "training", "mean_beta",
+    "feedback_events", "training", "mean_beta", "agreement",
 )
+
+SEQUENTIAL, SIMULTANEOUS = 0, 1
 
 
 class LoopConfig(NamedTuple):
@@ -54,7 +91,6 @@ class LoopConfig(NamedTuple):
     max_steps: int
     cap_terminal: bool
     alpha: float
-    lam: float
     gamma: float
     epsilon: float
     epsilon_decay: float
@@ -62,6 +98,22 @@ class LoopConfig(NamedTuple):
     zero_other_traces: bool
     keep_traces: bool
     knox_ties: bool
+    technique: int
+    mode: int
+    hhat_kind: int
+    hhat_lr: float
+    beta0: float
+    beta_decay: float
+    cs: float
+    train_start: int
+    train_episodes: int
+    trainer: int
+    elig_a: float
+    elig_step_decay: float
+    elig_episode_decay: float
+    elig_state_only: bool
+    h_shares_q_features: bool
+    e_shares_q_features: bool
 
 
 class Records(NamedTuple):
@@ -75,128 +127,383 @@ class Records(NamedTuple):
     feedback_events: np.ndarray
     training: np.ndarray
     mean_beta: np.ndarray
+    agreement: np.ndarray
 
 
 class Work(NamedTuple):
-    """Preallocated state and feature buffers of the loop."""
+    """Preallocated per-state buffers: the state, its features, Q, Ĥ and beta per action."""
 
     state: np.ndarray
-    next_state: np.ndarray
     idx: np.ndarray
     val: np.ndarray
-    idx2: np.ndarray
-    val2: np.ndarray
+    h_idx: np.ndarray
+    h_val: np.ndarray
+    e_idx: np.ndarray
+    e_val: np.ndarray
+    k: np.ndarray  # [Q features, Ĥ features, eligibility features]
     q: np.ndarray
+    h: np.ndarray
+    betas: np.ndarray
 
 
-def _make_records(n: int) -> Records:
-    return Records(np.zeros(n), np.zeros(n, np.int64), np.zeros(n, np.bool_),
-                   np.zeros(n, np.bool_), np.zeros(n, np.bool_), np.zeros(n, np.int64),
-                   np.zeros(n, np.bool_), np.zeros(n))
+class Human(NamedTuple):
+    """Ĥ, the trainer, credit assignment and the eligibility module of one run."""
+
+    rbf_h: RBF
+    w_h: np.ndarray
+    knn: hhat.KnnModel
+    trainer_params: np.ndarray
+    queue: EventQueue
+    credit: CreditModel
+    buf: CreditBuffer
+    sample_state: np.ndarray
+    s_idx: np.ndarray
+    s_val: np.ndarray
+    rbf_e: RBF
+    elig: combine.Eligibility
+    clock: np.ndarray  # [global step count]
+    scratch: np.ndarray
 
 
-def _make_work(dim: int, rbf: RBF, n_actions: int) -> Work:
-    return Work(np.zeros(dim), np.zeros(dim), np.zeros(rbf.max_active, np.int64),
-                np.zeros(rbf.max_active), np.zeros(rbf.max_active, np.int64),
-                np.zeros(rbf.max_active), np.zeros(n_actions))
+# ----------------------------------------------------------------------------- per state
+
+
+@njit(cache=True, inline="always")
+def _observe(cfg: LoopConfig, rbf: RBF, lr: Learner, hu: Human, wk: Work,
+             beta_ep: float) -> None:
+    """Featurise ``wk.state`` and fill Q, Ĥ and beta of every action."""
+    k = rbf_active(rbf, wk.state, wk.idx, wk.val)
+    wk.k[0] = k
+    q_values(lr, rbf.block, rbf.n_state, rbf.bias, cfg.n_actions, wk.idx, wk.val, k, wk.q)
+    if cfg.hhat_kind == hhat.NONE:
+        return
+    if cfg.hhat_kind != hhat.KNN:
+        if cfg.h_shares_q_features:
+            wk.k[1] = k
+            wk.h_idx[:k] = wk.idx[:k]
+            wk.h_val[:k] = wk.val[:k]
+        else:
+            wk.k[1] = rbf_active(hu.rbf_h, wk.state, wk.h_idx, wk.h_val)
+    hhat.predict(cfg.hhat_kind, hu.rbf_h, hu.w_h, hu.knn, cfg.n_actions, wk.state, wk.h_idx,
+                 wk.h_val, wk.k[1], wk.h)
+    if cfg.mode == SEQUENTIAL:
+        wk.betas[:] = beta_ep
+    else:
+        _eligibility_betas(cfg, rbf, hu, wk)
+
+
+@njit(cache=True, inline="always")
+def _eligibility_betas(cfg: LoopConfig, rbf: RBF, hu: Human, wk: Work) -> None:
+    """Beta per action from the eligibility module (§4.1); one state-only beta for CS."""
+    if cfg.e_shares_q_features:
+        ek = wk.k[0]
+        wk.e_idx[:ek] = wk.idx[:ek]
+        wk.e_val[:ek] = wk.val[:ek]
+    else:
+        ek = rbf_active(hu.rbf_e, wk.state, wk.e_idx, wk.e_val)
+    wk.k[2] = ek
+    if cfg.elig_state_only:
+        wk.betas[:] = combine.elig_beta(hu.elig, wk.e_idx, wk.e_val, ek, cfg.cs, 0)
+        return
+    for a in range(cfg.n_actions):
+        wk.betas[a] = combine.elig_beta(hu.elig, wk.e_idx, wk.e_val, ek, cfg.cs,
+                                        a * hu.rbf_e.block)
+
+
+@njit(cache=True, inline="always")
+def _select(cfg: LoopConfig, tech: int, hu: Human, wk: Work, epsilon: float, prev: int,
+            rng: np.random.Generator) -> int:
+    return combine.select_action_betas(tech, wk.q, wk.h, wk.betas, epsilon, prev,
+                                       cfg.knox_ties, rng, hu.scratch)
+
+
+@njit(cache=True, inline="always")
+def _q_prime(tech: int, wk: Work, a: int) -> float:
+    """Q'(s, a) of the TD error: Q + beta * Ĥ under Q augmentation (§3.1)."""
+    return combine.td_value(tech, wk.q[a], wk.h[a], wk.betas[a])
+
+
+# ----------------------------------------------------------------------------- the human
 
 
 @njit(cache=True)
-def _q(cfg: LoopConfig, rbf: RBF, lr: Learner, idx, val, k, out) -> None:
-    q_values(lr, rbf.block, rbf.n_state, rbf.bias, cfg.n_actions, idx, val, k, out)
-
-
-@njit(cache=True)
-def _mark(cfg: LoopConfig, rbf: RBF, lr: Learner, action: int, idx, val, k) -> None:
-    raise_traces(lr, rbf.block, rbf.n_state, rbf.bias, action, idx, val, k, cfg.trace_mode)
-    if cfg.zero_other_traces:
-        zero_other_traces(lr, rbf.block, rbf.n_state, cfg.n_actions, action, idx, k)
-
-
-@njit(cache=True)
-def _episode(cfg: LoopConfig, rbf: RBF, lr: Learner, wk: Work, epsilon: float,
-             rng_env: np.random.Generator, rng_agent: np.random.Generator) -> tuple:
-    """Run one SARSA(lambda) episode; returns (return, steps, terminated, truncated, capped)."""
-    state, nxt = wk.state, wk.next_state
-    idx, val, idx2, val2 = wk.idx, wk.val, wk.idx2, wk.val2
-    q = wk.q
-    env_reset(cfg.task, cfg.variant, state, rng_env)
-    k = rbf_active(rbf, state, idx, val)
-    _q(cfg, rbf, lr, idx, val, k, q)
-    a = egreedy(q, epsilon, -1, cfg.knox_ties, rng_agent)
-    total, steps = 0.0, 0
+def _learn_ready(cfg: LoopConfig, hu: Human, t_now: float, flush: bool) -> None:
+    """Finalise steps that can receive no more credit and learn their samples (fn. 5)."""
     while True:
-        # Q(s, a) with the current weights (the last update moved them along the traces)
-        q_sa = q_value(lr, rbf.block, rbf.n_state, rbf.bias, a, idx, val, k)
-        nxt[:] = state
-        r, terminated = env_step(cfg.task, cfg.variant, nxt, a, rng_env)
+        if flush:
+            status, action, label, _, _ = credit_flush(hu.buf, hu.credit, hu.sample_state)
+        else:
+            status, action, label, _, _ = credit_pop_ready(hu.buf, hu.credit, t_now,
+                                                           hu.sample_state)
+        if status == NOT_READY:
+            return
+        if status != SAMPLE:
+            continue
+        k = 0
+        if cfg.hhat_kind != hhat.KNN:
+            k = rbf_active(hu.rbf_h, hu.sample_state, hu.s_idx, hu.s_val)
+        hhat.update(cfg.hhat_kind, hu.rbf_h, hu.w_h, hu.knn, action, hu.sample_state,
+                    hu.s_idx, hu.s_val, k, label, cfg.hhat_lr)
+
+
+@njit(cache=True, inline="always")
+def _human_before(cfg: LoopConfig, hu: Human, wk: Work, action: int, training: bool) -> None:
+    """At the start of a step: deliver due rewards, learn ready samples, log this step."""
+    if cfg.trainer == TRAINER_NONE:
+        return
+    t_now = hu.clock[0] * hu.credit.step_seconds
+    while True:
+        has, t, h = queue_pop_due(hu.queue, t_now)
+        if not has:
+            break
+        credit_apply_event(hu.buf, hu.credit, t, h)
+    _learn_ready(cfg, hu, t_now, False)
+    credit_push_step(hu.buf, wk.state, action, t_now, training)
+
+
+@njit(cache=True, inline="always")
+def _human_after(cfg: LoopConfig, hu: Human, wk: Work, action: int, next_state: np.ndarray,
+                 training: bool, rng: np.random.Generator) -> int:
+    """After the env step: the trainer judges it; the eligibility traces grow or decay."""
+    events = 0
+    if training and cfg.trainer != TRAINER_NONE:
+        events = trainer_emit(cfg.trainer, hu.trainer_params, hu.clock[0] *
+                              hu.credit.step_seconds, wk.state, action, next_state, rng,
+                              hu.queue)
+    if cfg.mode == SIMULTANEOUS and cfg.hhat_kind != hhat.NONE:
+        if training:
+            off = 0 if cfg.elig_state_only else action * hu.rbf_e.block
+            combine.elig_train(hu.elig, wk.e_idx, wk.e_val, wk.k[2], cfg.elig_a, off)
+        else:
+            combine.elig_decay(hu.elig, cfg.elig_step_decay)
+    hu.clock[0] += 1
+    return events
+
+
+# ----------------------------------------------------------------------------- one episode
+
+
+@njit(cache=True, inline="always")
+def _mark(cfg: LoopConfig, rbf: RBF, lr: Learner, action: int, wk: Work) -> None:
+    raise_traces(lr, rbf.block, rbf.n_state, rbf.bias, action, wk.idx, wk.val, wk.k[0],
+                 cfg.trace_mode)
+    if cfg.zero_other_traces:
+        zero_other_traces(lr, rbf.block, rbf.n_state, cfg.n_actions, action, wk.idx, wk.k[0])
+
+
+@njit(cache=True, inline="always")
+def _agree(cfg: LoopConfig, wk: Work) -> int:
+    """1 if argmax Ĥ equals argmax Q at this state (first index on ties), else 0."""
+    if cfg.hhat_kind == hhat.NONE:
+        return 0
+    bh, bq = 0, 0
+    for a in range(1, cfg.n_actions):
+        if wk.h[a] > wk.h[bh]:
+            bh = a
+        if wk.q[a] > wk.q[bq]:
+            bq = a
+    return int(bh == bq)
+
+
+@njit(cache=True)
+def _episode(cfg: LoopConfig, tech: int, rbf: RBF, lr: Learner, hu: Human, cur: Work,
+             nxt: Work, epsilon: float, beta_ep: float, training: bool,
+             rng_env: np.random.Generator, rng_agent: np.random.Generator,
+             rng_trainer: np.random.Generator) -> tuple:
+    """Run one episode with technique ``tech`` (TAMER in sequential phase 1).
+
+    Returns (return, steps, terminated, truncated, capped, feedback events, sum of the
+    chosen actions' beta, steps where argmax Ĥ = argmax Q).
+    """
+    env_reset(cfg.task, cfg.variant, cur.state, rng_env)
+    _observe(cfg, rbf, lr, hu, cur, beta_ep)
+    a = _select(cfg, tech, hu, cur, epsilon, -1, rng_agent)
+    total, steps, events, beta_sum, agree = 0.0, 0, 0, 0.0, 0
+    learn = tech != combine.TAMER
+    while True:
+        q_sa = _q_prime(tech, cur, a)
+        beta_sum += cur.betas[a]
+        agree += _agree(cfg, cur)
+        _human_before(cfg, hu, cur, a, training)
+        nxt.state[:] = cur.state
+        r, terminated = env_step(cfg.task, cfg.variant, nxt.state, a, rng_env)
+        events += _human_after(cfg, hu, cur, a, nxt.state, training, rng_trainer)
         steps += 1
         total += r
         capped = (not terminated) and steps >= cfg.max_steps
         truncated = capped and not cfg.cap_terminal
         terminated = terminated or (capped and cfg.cap_terminal)
-        _mark(cfg, rbf, lr, a, idx, val, k)
-        delta = r - q_sa
+        delta = combine.shaped_reward(tech, r, cur.betas[a], cur.h[a]) - q_sa
+        if learn:
+            _mark(cfg, rbf, lr, a, cur)
         if terminated:
-            td_update(lr, cfg.alpha * delta)
+            if learn:
+                td_update(lr, cfg.alpha * delta)
             break
-        k2 = rbf_active(rbf, nxt, idx2, val2)
-        _q(cfg, rbf, lr, idx2, val2, k2, q)
-        a2 = egreedy(q, epsilon, a, cfg.knox_ties, rng_agent)
-        delta += cfg.gamma * q[a2]
-        td_update(lr, cfg.alpha * delta)
+        _observe(cfg, rbf, lr, hu, nxt, beta_ep)
+        a2 = _select(cfg, tech, hu, nxt, epsilon, a, rng_agent)
+        if learn:
+            td_update(lr, cfg.alpha * (delta + cfg.gamma * _q_prime(tech, nxt, a2)))
+            # Q(s', .) moved with the update: refresh Q(s', a') for the next TD error
+            nxt.q[a2] = q_value(lr, rbf.block, rbf.n_state, rbf.bias, a2, nxt.idx, nxt.val,
+                                nxt.k[0])
         if truncated:
             break
-        state, nxt = nxt, state
-        idx, idx2 = idx2, idx
-        val, val2 = val2, val
-        k, a = k2, a2
-    return total, steps, terminated, truncated, capped
+        cur, nxt = nxt, cur
+        a = a2
+    return total, steps, terminated, truncated, capped, events, beta_sum, agree
+
+
+# ----------------------------------------------------------------------------- the run
 
 
 @njit(cache=True)
-def _run_episodes(cfg: LoopConfig, rbf: RBF, lr: Learner, wk: Work, rec: Records,
-                  rng_env: np.random.Generator, rng_agent: np.random.Generator) -> None:
+def _train_phase(cfg: LoopConfig, rbf: RBF, lr: Learner, hu: Human, cur: Work, nxt: Work,
+                 rng_train: np.random.Generator, rng_trainer: np.random.Generator) -> None:
+    """Sequential phase 1: the trainer trains a TAMER-only agent; not counted (§3)."""
+    for _ in range(cfg.train_episodes):
+        _episode(cfg, combine.TAMER, rbf, lr, hu, cur, nxt, 0.0, 0.0, True, rng_train,
+                 rng_train, rng_trainer)
+    if cfg.trainer != TRAINER_NONE:
+        _learn_ready(cfg, hu, 0.0, True)
+        queue_clear(hu.queue)
+
+
+@njit(cache=True)
+def _run_episodes(cfg: LoopConfig, rbf: RBF, lr: Learner, hu: Human, cur: Work, nxt: Work,
+                  rec: Records, rng_env: np.random.Generator, rng_agent: np.random.Generator,
+                  rng_trainer: np.random.Generator, rng_train: np.random.Generator) -> None:
     """All episodes of a run, compiled; fills ``rec``."""
+    sequential = cfg.mode == SEQUENTIAL
+    if sequential:
+        _train_phase(cfg, rbf, lr, hu, cur, nxt, rng_train, rng_trainer)
     epsilon = cfg.epsilon
     for ep in range(cfg.episodes):
-        total, steps, term, trunc, capped = _episode(cfg, rbf, lr, wk, epsilon,
-                                                     rng_env, rng_agent)
+        training = (not sequential) and cfg.train_start <= ep < cfg.train_start + \
+            cfg.train_episodes
+        beta_ep = combine.sequential_beta(cfg.technique, cfg.beta0, cfg.beta_decay, ep)
+        out = _episode(cfg, cfg.technique, rbf, lr, hu, cur, nxt, epsilon, beta_ep, training,
+                       rng_env, rng_agent, rng_trainer)
         fold(lr, not cfg.keep_traces)
-        rec.reward[ep] = total
-        rec.steps[ep] = steps
-        rec.terminated[ep] = term
-        rec.truncated[ep] = trunc
-        rec.capped[ep] = capped
+        if not sequential:
+            combine.elig_decay(hu.elig, cfg.elig_episode_decay)
+        _record(rec, ep, out, training, cfg.hhat_kind != hhat.NONE)
         epsilon *= cfg.epsilon_decay
+
+
+@njit(cache=True)
+def _record(rec: Records, ep: int, out: tuple, training: bool, has_hhat: bool) -> None:
+    total, steps, term, trunc, capped, events, beta_sum, agree = out
+    rec.reward[ep] = total
+    rec.steps[ep] = steps
+    rec.terminated[ep] = term
+    rec.truncated[ep] = trunc
+    rec.capped[ep] = capped
+    rec.feedback_events[ep] = events
+    rec.training[ep] = training
+    rec.mean_beta[ep] = beta_sum / steps
+    rec.agreement[ep] = agree / steps if has_hhat else np.nan
+
+
+# ----------------------------------------------------------------------------- Python side
+
+
+def _grid(spec: RunSpec, n: int, rel_width: float, bias: float) -> RBF:
+    info = task_info(spec.task)
+    lo, hi = FEATURE_RANGE[spec.task]
+    return make_rbf(info.low, info.high, n, rel_width, bias, lo, hi, spec.sarsa.cutoff)
 
 
 def q_grid(spec: RunSpec) -> RBF:
     """The SARSA feature grid of a (resolved) spec."""
-    info = task_info(spec.task)
-    lo, hi = FEATURE_RANGE[spec.task]
-    s = spec.sarsa
-    return make_rbf(info.low, info.high, s.rbf_per_dim, s.rel_width, s.bias, lo, hi, s.cutoff)
+    return _grid(spec, spec.sarsa.rbf_per_dim, spec.sarsa.rel_width, spec.sarsa.bias)
+
+
+def uses_hhat(spec: RunSpec) -> bool:
+    """Whether the run has an Ĥ (every technique but SARSA-only)."""
+    return spec.technique != "sarsa"
+
+
+def has_phase1(spec: RunSpec) -> bool:
+    """Whether a sequential run starts with a training phase (learnable Ĥ, a trainer)."""
+    return (spec.mode == "sequential" and uses_hhat(spec) and spec.hhat.kind != "fixed"
+            and spec.train_episodes > 0)
+
+
+def _same_grid(spec: RunSpec, n: int, rel_width: float) -> bool:
+    return (n, rel_width) == (spec.sarsa.rbf_per_dim, spec.sarsa.rel_width)
 
 
 def _loop_config(spec: RunSpec) -> LoopConfig:
-    s = spec.sarsa
+    s, el = spec.sarsa, spec.eligibility
     mode = {"replacing": REPLACING, "accumulating": ACCUMULATING}
     if s.traces not in mode:
         raise ValueError(f"sarsa.traces: {s.traces!r}; allowed: replacing, accumulating")
+    if spec.mode not in MODES:
+        raise ValueError(f"mode: {spec.mode!r}; allowed: {', '.join(MODES)}")
+    kind = hhat.KIND_CODES[spec.hhat.kind] if uses_hhat(spec) else hhat.NONE
+    trainer = trainer_preset(spec.trainer.preset)[0] if kind in (hhat.LINEAR, hhat.KNN) \
+        else TRAINER_NONE
+    sim = spec.mode == "simultaneous"
+    f = float
     return LoopConfig(
         TASK_CODES[spec.task], VARIANT_CODES[spec.variant], task_info(spec.task).n_actions,
-        spec.episodes, spec.max_steps, bool(spec.cap_terminal), s.alpha, s.lam, s.gamma,
-        s.epsilon, s.epsilon_decay, mode[s.traces],
-        s.traces == "replacing" and s.zero_other_traces, s.knox, s.knox,
+        int(spec.episodes), int(spec.max_steps), bool(spec.cap_terminal), f(s.alpha),
+        f(s.gamma), f(s.epsilon), f(s.epsilon_decay), mode[s.traces],
+        s.traces == "replacing" and bool(s.zero_other_traces), bool(s.knox), bool(s.knox),
+        combine.TECHNIQUE_CODES[spec.technique], SIMULTANEOUS if sim else SEQUENTIAL, kind,
+        f(spec.hhat.lr), f(spec.beta), f(spec.beta_decay), f(spec.cs),
+        int(spec.train_start) - 1, int(spec.train_episodes) if (sim or has_phase1(spec)) else 0,
+        trainer, f(el.a), f(el.step_decay), f(el.episode_decay),
+        spec.technique == "control_sharing",
+        _same_grid(spec, spec.hhat.rbf_per_dim, spec.hhat.rel_width),
+        _same_grid(spec, el.rbf_per_dim, el.rel_width),
     )
+
+
+def _make_work(spec: RunSpec, rbf: RBF, rbf_h: RBF, rbf_e: RBF, n_actions: int) -> Work:
+    dim = task_info(spec.task).obs_dim
+    m = max(rbf.max_active, rbf_h.max_active, rbf_e.max_active)
+    return Work(np.zeros(dim), np.zeros(m, np.int64), np.zeros(m), np.zeros(m, np.int64),
+                np.zeros(m), np.zeros(m, np.int64), np.zeros(m), np.zeros(3, np.int64),
+                np.zeros(n_actions), np.zeros(n_actions), np.zeros(n_actions))
+
+
+def _make_records(n: int) -> Records:
+    return Records(np.zeros(n), np.zeros(n, np.int64), np.zeros(n, np.bool_),
+                   np.zeros(n, np.bool_), np.zeros(n, np.bool_), np.zeros(n, np.int64),
+                   np.zeros(n, np.bool_), np.zeros(n), np.zeros(n))
+
+
+def _hhat_weights(spec: RunSpec, rbf_h: RBF, n_actions: int) -> np.ndarray:
+    if uses_hhat(spec) and spec.hhat.kind == "fixed":
+        return hhat.load_weights(spec.hhat.path, n_actions * rbf_h.block)
+    return hhat.make_linear(rbf_h, n_actions, spec.hhat.init_weight)
+
+
+def _make_human(spec: RunSpec, cfg: LoopConfig, rbf_h: RBF, rbf_e: RBF) -> Human:
+    info = task_info(spec.task)
+    n_train = cfg.train_episodes * cfg.max_steps if cfg.hhat_kind == hhat.KNN else 0
+    params = trainer_preset(spec.trainer.preset)[1]
+    credit = make_credit_model(spec.credit)
+    m = max(rbf_h.max_active, 1)
+    e_size = rbf_e.n_state if cfg.elig_state_only else cfg.n_actions * rbf_e.block
+    return Human(rbf_h, _hhat_weights(spec, rbf_h, cfg.n_actions),
+                 hhat.make_knn(cfg.n_actions, info.low, info.high, n_train), params,
+                 make_queue(256), credit, make_credit_buffer(credit, info.obs_dim),
+                 np.zeros(info.obs_dim), np.zeros(m, np.int64), np.zeros(m),
+                 rbf_e, combine.make_eligibility(e_size), np.zeros(1, np.int64),
+                 np.zeros(cfg.n_actions))
+
+
+GENERATOR_NAMES = ("env", "agent", "trainer", "hhat", "train")
 
 
 def generators(spec: RunSpec) -> dict[str, np.random.Generator]:
     """Independent generators for the run's purposes, spawned from its SeedSequence."""
-    names = ("env", "agent", "trainer", "hhat")
+    seqs = spec.seed_sequence().spawn(len(GENERATOR_NAMES))
     return {n: np.random.Generator(np.random.PCG64(s))
-            for n, s in zip(names, spec.seed_sequence().spawn(len(names)), strict=True)}
+            for n, s in zip(GENERATOR_NAMES, seqs, strict=True)}
 
 
 def initial_weights(spec: RunSpec, rbf: RBF, n_actions: int) -> np.ndarray:
@@ -212,11 +519,15 @@ def run(spec: RunSpec) -> dict[str, np.ndarray]:
     spec = resolve(spec)
     cfg = _loop_config(spec)
     rbf = q_grid(spec)
-    lr = make_learner(initial_weights(spec, rbf, cfg.n_actions), cfg.gamma * cfg.lam)
-    wk = _make_work(task_info(spec.task).obs_dim, rbf, cfg.n_actions)
+    rbf_h = _grid(spec, spec.hhat.rbf_per_dim, spec.hhat.rel_width, HHAT_BIAS)
+    rbf_e = _grid(spec, spec.eligibility.rbf_per_dim, spec.eligibility.rel_width, 0.0)
+    lr = make_learner(initial_weights(spec, rbf, cfg.n_actions), cfg.gamma * spec.sarsa.lam)
+    hu = _make_human(spec, cfg, rbf_h, rbf_e)
+    cur, nxt = (_make_work(spec, rbf, rbf_h, rbf_e, cfg.n_actions) for _ in range(2))
     rec = _make_records(spec.episodes)
-    rng = generators(spec)
-    _run_episodes(cfg, rbf, lr, wk, rec, rng["env"], rng["agent"])
+    g = generators(spec)
+    _run_episodes(cfg, rbf, lr, hu, cur, nxt, rec, g["env"], g["agent"], g["trainer"],
+                  g["train"])
     out = {"episode": np.arange(1, spec.episodes + 1, dtype=np.int64)}
     out.update(rec._asdict())
     return out
