@@ -144,6 +144,7 @@ class Work(NamedTuple):
     q: np.ndarray
     h: np.ndarray
     betas: np.ndarray
+    scratch: np.ndarray
 
 
 class Human(NamedTuple):
@@ -162,21 +163,23 @@ class Human(NamedTuple):
     rbf_e: RBF
     elig: combine.Eligibility
     clock: np.ndarray  # [global step count]
-    scratch: np.ndarray
 
 
 # ----------------------------------------------------------------------------- per state
 
 
 @njit(cache=True, inline="always")
-def _observe(cfg: LoopConfig, rbf: RBF, lr: Learner, hu: Human, wk: Work,
-             beta_ep: float) -> None:
-    """Featurise ``wk.state`` and fill Q, Ĥ and beta of every action."""
+def _observe(cfg: LoopConfig, rbf: RBF, lr: Learner, wk: Work) -> None:
+    """Featurise ``wk.state`` and fill Q of every action."""
     k = rbf_active(rbf, wk.state, wk.idx, wk.val)
     wk.k[0] = k
     q_values(lr, rbf.block, rbf.n_state, rbf.bias, cfg.n_actions, wk.idx, wk.val, k, wk.q)
-    if cfg.hhat_kind == hhat.NONE:
-        return
+
+
+@njit(cache=True)
+def _observe_human(cfg: LoopConfig, hu: Human, wk: Work, beta_ep: float) -> None:
+    """Fill Ĥ and beta of every action at ``wk.state`` (after :func:`_observe`)."""
+    k = wk.k[0]
     if cfg.hhat_kind != hhat.KNN:
         if cfg.h_shares_q_features:
             wk.k[1] = k
@@ -189,11 +192,11 @@ def _observe(cfg: LoopConfig, rbf: RBF, lr: Learner, hu: Human, wk: Work,
     if cfg.mode == SEQUENTIAL:
         wk.betas[:] = beta_ep
     else:
-        _eligibility_betas(cfg, rbf, hu, wk)
+        _eligibility_betas(cfg, hu, wk)
 
 
 @njit(cache=True, inline="always")
-def _eligibility_betas(cfg: LoopConfig, rbf: RBF, hu: Human, wk: Work) -> None:
+def _eligibility_betas(cfg: LoopConfig, hu: Human, wk: Work) -> None:
     """Beta per action from the eligibility module (§4.1); one state-only beta for CS."""
     if cfg.e_shares_q_features:
         ek = wk.k[0]
@@ -211,10 +214,10 @@ def _eligibility_betas(cfg: LoopConfig, rbf: RBF, hu: Human, wk: Work) -> None:
 
 
 @njit(cache=True, inline="always")
-def _select(cfg: LoopConfig, tech: int, hu: Human, wk: Work, epsilon: float, prev: int,
+def _select(cfg: LoopConfig, tech: int, wk: Work, epsilon: float, prev: int,
             rng: np.random.Generator) -> int:
     return combine.select_action_betas(tech, wk.q, wk.h, wk.betas, epsilon, prev,
-                                       cfg.knox_ties, rng, hu.scratch)
+                                       cfg.knox_ties, rng, wk.scratch)
 
 
 @njit(cache=True, inline="always")
@@ -315,19 +318,25 @@ def _episode(cfg: LoopConfig, tech: int, rbf: RBF, lr: Learner, hu: Human, cur: 
     Returns (return, steps, terminated, truncated, capped, feedback events, sum of the
     chosen actions' beta, steps where argmax Ĥ = argmax Q).
     """
+    human = cfg.hhat_kind != hhat.NONE
     env_reset(cfg.task, cfg.variant, cur.state, rng_env)
-    _observe(cfg, rbf, lr, hu, cur, beta_ep)
-    a = _select(cfg, tech, hu, cur, epsilon, -1, rng_agent)
+    _observe(cfg, rbf, lr, cur)
+    if human:
+        _observe_human(cfg, hu, cur, beta_ep)
+    a = _select(cfg, tech, cur, epsilon, -1, rng_agent)
     total, steps, events, beta_sum, agree = 0.0, 0, 0, 0.0, 0
     learn = tech != combine.TAMER
     while True:
         q_sa = _q_prime(tech, cur, a)
         beta_sum += cur.betas[a]
-        agree += _agree(cfg, cur)
-        _human_before(cfg, hu, cur, a, training)
+        if human:
+            agree += _agree(cfg, cur)
+        if human:
+            _human_before(cfg, hu, cur, a, training)
         nxt.state[:] = cur.state
         r, terminated = env_step(cfg.task, cfg.variant, nxt.state, a, rng_env)
-        events += _human_after(cfg, hu, cur, a, nxt.state, training, rng_trainer)
+        if human:
+            events += _human_after(cfg, hu, cur, a, nxt.state, training, rng_trainer)
         steps += 1
         total += r
         capped = (not terminated) and steps >= cfg.max_steps
@@ -340,8 +349,10 @@ def _episode(cfg: LoopConfig, tech: int, rbf: RBF, lr: Learner, hu: Human, cur: 
             if learn:
                 td_update(lr, cfg.alpha * delta)
             break
-        _observe(cfg, rbf, lr, hu, nxt, beta_ep)
-        a2 = _select(cfg, tech, hu, nxt, epsilon, a, rng_agent)
+        _observe(cfg, rbf, lr, nxt)
+        if human:
+            _observe_human(cfg, hu, nxt, beta_ep)
+        a2 = _select(cfg, tech, nxt, epsilon, a, rng_agent)
         if learn:
             td_update(lr, cfg.alpha * (delta + cfg.gamma * _q_prime(tech, nxt, a2)))
             # Q(s', .) moved with the update: refresh Q(s', a') for the next TD error
@@ -466,7 +477,8 @@ def _make_work(spec: RunSpec, rbf: RBF, rbf_h: RBF, rbf_e: RBF, n_actions: int) 
     m = max(rbf.max_active, rbf_h.max_active, rbf_e.max_active)
     return Work(np.zeros(dim), np.zeros(m, np.int64), np.zeros(m), np.zeros(m, np.int64),
                 np.zeros(m), np.zeros(m, np.int64), np.zeros(m), np.zeros(3, np.int64),
-                np.zeros(n_actions), np.zeros(n_actions), np.zeros(n_actions))
+                np.zeros(n_actions), np.zeros(n_actions), np.zeros(n_actions),
+                np.zeros(n_actions))
 
 
 def _make_records(n: int) -> Records:
@@ -492,8 +504,7 @@ def _make_human(spec: RunSpec, cfg: LoopConfig, rbf_h: RBF, rbf_e: RBF) -> Human
                  hhat.make_knn(cfg.n_actions, info.low, info.high, n_train), params,
                  make_queue(256), credit, make_credit_buffer(credit, info.obs_dim),
                  np.zeros(info.obs_dim), np.zeros(m, np.int64), np.zeros(m),
-                 rbf_e, combine.make_eligibility(e_size), np.zeros(1, np.int64),
-                 np.zeros(cfg.n_actions))
+                 rbf_e, combine.make_eligibility(e_size), np.zeros(1, np.int64))
 
 
 GENERATOR_NAMES = ("env", "agent", "trainer", "hhat", "train")
