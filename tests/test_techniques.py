@@ -89,8 +89,8 @@ def _mean_rewards(spec, runs):
 def test_sequential_human_models_beat_sarsa(knox_hhat_dir):
     """Sequential mountain car, 500 episodes, H1-100 (paper Fig. 1); 10 runs each.
 
-    Measured mean reward per episode (SE): SARSA-only -126.3 (1.5); action biasing
-    beta0 = 10: -104.4 (0.2); control sharing beta0 = 1: -103.4 (0.2).
+    Measured mean reward per episode (SE): SARSA-only -115.3 (1.9); action biasing
+    beta0 = 10: -99.9 (0.4); control sharing beta0 = 1: -99.5 (0.2).
     """
     fixed = HhatParams(kind="fixed", path=str(knox_hhat_dir / "H1-100.model"))
     base = RunSpec(task="mountain_car", episodes=500, hhat=fixed)
@@ -105,8 +105,8 @@ def test_sequential_human_models_beat_sarsa(knox_hhat_dir):
 def test_simultaneous_handcoded_trainer_beats_sarsa():
     """Simultaneous mountain car, Knox's hand-coded trainer from episode 1 for 16 episodes.
 
-    Measured mean reward per episode over 500 episodes, 5 runs: SARSA-only -126 ;
-    action biasing c_s = 100: -107; control sharing c_s = 2: -107.
+    Measured mean reward per episode over 500 episodes, 5 runs (SE): SARSA-only -117.8
+    (2.5); action biasing c_s = 100: -101.9 (0.9); control sharing c_s = 2: -102.2 (0.7).
     """
     base = RunSpec(task="mountain_car", episodes=500)
     sarsa = _mean_rewards(base, 5)
