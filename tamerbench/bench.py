@@ -145,8 +145,9 @@ def bench(only: list[str] | None = None, quick: bool = False) -> list[dict[str, 
         rows.append({"name": PURE_PYTHON, "label": CONFIGS[PURE_PYTHON][0],
                      "path": "pure-python (NUMBA_DISABLE_JIT=1)", **pure_python()})
     if not only or "gymnasium-loop" in only:
+        loop = gymnasium_loop(5000 if quick else 20000)
         rows.append({"name": "gymnasium-loop", "label": "Python loop over gymnasium.make, "
-                     "numpy 8×8 RBFs", "path": "python", **gymnasium_loop(5000 if quick else 20000)})
+                     "numpy 8×8 RBFs", "path": "python", **loop})
     return rows
 
 

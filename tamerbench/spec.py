@@ -15,6 +15,7 @@ import dataclasses
 import hashlib
 import json
 from dataclasses import dataclass, field, replace
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -195,8 +196,15 @@ class RunSpec:
 
     @property
     def run_id(self) -> str:
-        """Stable 16-hex-digit hash of the fully resolved spec."""
-        text = json.dumps(to_dict(resolve(self)), sort_keys=True, separators=(",", ":"))
+        """Stable 16-hex-digit hash of the fully resolved spec.
+
+        A fixed Ĥ enters by the SHA-256 of its file's content, not by its path, so the
+        same study gives the same run ids in any checkout or on any cluster node.
+        """
+        data = to_dict(resolve(self))
+        if data["hhat"]["path"]:
+            data["hhat"]["path"] = _file_digest(data["hhat"]["path"])
+        text = json.dumps(data, sort_keys=True, separators=(",", ":"))
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
     def seed_sequence(self) -> np.random.SeedSequence:
@@ -207,6 +215,14 @@ class RunSpec:
     def run_seed(self) -> int:
         """A 32-bit integer that identifies the run's random streams (the ``seed`` column)."""
         return int(self.seed_sequence().generate_state(1)[0])
+
+
+def _file_digest(path: str) -> str:
+    """``sha256:<hex>`` of a file's bytes, or the path itself if it cannot be read."""
+    try:
+        return "sha256:" + hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    except OSError:
+        return path
 
 
 TASK_DEFAULTS: dict[str, dict[str, Any]] = {

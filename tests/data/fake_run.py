@@ -1,0 +1,79 @@
+"""Deterministic stand-ins for tamerbench.run.run, for execution tests only.
+
+Every number derives from the spec alone (its SeedSequence and parameters), so results must be
+identical on every backend and worker count.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+
+from tamerbench.spec import RunSpec, resolve
+
+
+def fake_run(spec: RunSpec) -> dict[str, np.ndarray]:
+    """Per-episode arrays drawn from the run's own seed; beta and alpha shift the reward."""
+    spec = resolve(spec)
+    rng = np.random.default_rng(spec.seed_sequence())
+    n, cap = spec.episodes, spec.max_steps
+    episode = np.arange(1, n + 1)
+    steps = rng.integers(50, cap + 1, size=n)
+    training = (episode >= spec.train_start) & (episode < spec.train_start + spec.train_episodes)
+    reward = -steps + 100.0 * spec.beta + 10.0 * spec.sarsa.alpha + rng.normal(size=n)
+    return {
+        "episode": episode, "reward": reward, "steps": steps,
+        "terminated": steps < cap, "truncated": steps >= cap,
+        "feedback_events": rng.poisson(3.0, size=n) * training, "training": training,
+        "mean_beta": np.where(training, spec.beta, 0.0), "extra_metric": rng.random(n),
+    }
+
+
+class SlowRun:
+    """fake_run after sleeping ``seconds``."""
+
+    def __init__(self, seconds: float) -> None:
+        self.seconds = seconds
+
+    def __call__(self, spec: RunSpec) -> dict[str, np.ndarray]:
+        time.sleep(self.seconds)
+        return fake_run(spec)
+
+
+class CrashOnce:
+    """Kills its worker process (os._exit) on the first attempt of each of ``run_ids``.
+
+    A marker file per run in ``marker_dir`` records the first attempt, so the retry succeeds;
+    ``<run_id>.calls`` logs the pid of every attempt.
+    """
+
+    def __init__(self, marker_dir: str | Path, run_ids: tuple[str, ...]) -> None:
+        self.marker_dir, self.run_ids = str(marker_dir), run_ids
+
+    def __call__(self, spec: RunSpec) -> dict[str, np.ndarray]:
+        marker = Path(self.marker_dir) / f"{spec.run_id}.attempt"
+        first = not marker.exists()
+        with open(Path(self.marker_dir) / f"{spec.run_id}.calls", "a") as fh:
+            fh.write(f"{os.getpid()}\n")
+        if first and spec.run_id in self.run_ids:
+            marker.touch()
+            os._exit(1)
+        return fake_run(spec)
+
+
+class RecordNode:
+    """fake_run that records which Ray node ran each run (a file per run in ``marker_dir``)."""
+
+    def __init__(self, marker_dir: str | Path) -> None:
+        self.marker_dir = str(marker_dir)
+
+    def __call__(self, spec: RunSpec) -> dict[str, np.ndarray]:
+        import ray
+
+        node = ray.get_runtime_context().get_node_id()
+        (Path(self.marker_dir) / f"{spec.run_id}.node").write_text(node)
+        time.sleep(0.2)
+        return fake_run(spec)
