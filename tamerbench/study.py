@@ -506,7 +506,7 @@ def _check_run(spec: RunSpec, cond: _Condition, base: Path) -> RunSpec:
         raise _Invalid(_where(cond, "credit.lo"),
                        f"uniform delay density needs lo < hi, got [{spec.credit.lo}, "
                        f"{spec.credit.hi}]")
-    if spec.hhat.kind == "fixed":
+    if spec.hhat.kind == "fixed" and spec.technique != "sarsa":  # SARSA-only has no Ĥ
         return replace(spec, hhat=replace(spec.hhat, path=_weights_path(spec, cond, base)))
     return spec
 
