@@ -148,3 +148,31 @@ def test_mixed_modes_give_one_curve_figure_per_mode_and_a_cs_plot(tmp_path):
     names = {p.name for p in (tmp_path / "figures").glob("*.png")}
     assert names == {"curves_mountain_car_sequential.png", "curves_mountain_car_simultaneous.png",
                      "sensitivity_cs_mountain_car.png"}
+
+
+def _sim_frame():
+    """Two simultaneous conditions, 3 runs x 6 episodes; training from 1 or from 3 (n = 2)."""
+    rows = []
+    for cond, start, base in (("ab start", 1, 0.0), ("ab later", 3, 10.0)):
+        for r in range(3):
+            for ep in range(1, 7):
+                rows.append(dict(study="s", condition=cond, run_id=f"{cond}-{r}", seed=r,
+                                 replicate=r, task="mountain_car", variant="rl-library",
+                                 technique="action_biasing", mode="simultaneous", beta=0.0,
+                                 cs=100.0, trainer="ideal", train_start=start,
+                                 train_episodes=2, episode=ep, reward=base + ep + r,
+                                 steps=10, feedback_events=0, training=False, mean_beta=0.0))
+    return pd.DataFrame(rows)
+
+
+def test_prior_learning_windows_are_hand_computable():
+    from tamerbench.report.claims import prior_learning
+
+    table = prior_learning(_sim_frame())
+    assert len(table) == 1
+    row = table.iloc[0]
+    assert row["window"] == 4
+    # from start: episodes 1..4 -> run r mean = 2.5 + r; later: episodes 3..6 -> 14.5 + r
+    assert row["mean_start"] == pytest.approx(3.5)
+    assert row["mean_later"] == pytest.approx(15.5)
+    assert row["diff"] == pytest.approx(12.0)

@@ -162,3 +162,42 @@ def robustness_axes(runs: pd.DataFrame) -> list[str]:
 
 def _varies(runs: pd.DataFrame, col: str) -> bool:
     return bool((runs.groupby(["task", "technique"])[col].nunique() > 1).any())
+
+
+def _window_means(episodes: pd.DataFrame, first: int, last: int) -> np.ndarray:
+    """Per-run mean reward over episodes ``first..last`` (1-based, inclusive)."""
+    sel = episodes[(episodes["episode"] >= first) & (episodes["episode"] <= last)]
+    return sel.groupby("run_id")["reward"].mean().to_numpy(dtype=float)
+
+
+def prior_learning(episodes: pd.DataFrame) -> pd.DataFrame:
+    """The paper's §4.3 / Fig. 7 comparison: does MDP-only learning before training help?
+
+    For each simultaneous technique with a condition trained from episode 1 and one
+    trained from a later episode n + 1 (same task, variant, technique and trainer), over
+    runs of m episodes: group "from start" averages episodes 1..m-n, group "after prior
+    learning" episodes n+1..m, so both windows are m - n episodes long and start with
+    training. Welch's test of later minus from-start (episode frame in, one row per pair).
+    """
+    sim = episodes[episodes["mode"] == "simultaneous"]
+    keys = ["task", "variant", "technique", "trainer"]
+    rows = []
+    for key, grp in sim.groupby(keys, sort=True):
+        starts = grp.groupby("condition")["train_start"].first()
+        early = starts[starts == 1]
+        for later, n1 in starts[starts > 1].items():
+            for first in early.index:
+                rows.append(_prior_row(key, grp, first, later, int(n1) - 1))
+    return pd.DataFrame(rows)
+
+
+def _prior_row(key: tuple, grp: pd.DataFrame, first: str, later: str, n: int) -> dict:
+    m = int(grp["episode"].max())
+    a = _window_means(grp[grp["condition"] == first], 1, m - n)
+    b = _window_means(grp[grp["condition"] == later], n + 1, m)
+    w = stats.welch(b, a)
+    return {**dict(zip(("task", "variant", "technique", "trainer"), key, strict=True)),
+            "from start": first, "after prior learning": later, "window": m - n,
+            "n_start": a.size, "n_later": b.size, "mean_start": float(a.mean()),
+            "mean_later": float(b.mean()), "diff": w.diff, "ci_low": w.low,
+            "ci_high": w.high, "p": w.p}

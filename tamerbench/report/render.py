@@ -276,6 +276,28 @@ def _sensitivity(doc: Doc, runs: pd.DataFrame, task: str) -> None:
         doc.figure(name, figures.to_png(fig), f"{title} (mean over runs, 95% CI)")
 
 
+def _prior_learning(doc: Doc, episodes: pd.DataFrame) -> None:
+    """Fig. 7 of the paper: training after MDP-only learning vs from the start (§4.3)."""
+    table = claims.prior_learning(episodes)
+    if table.empty:
+        return
+    doc.heading(3, "Training after prior MDP-only learning vs from the start (paper Fig. 7)")
+    doc.para("Equal-length windows that both begin with training: episodes 1..m-n of the "
+             "runs trained from episode 1 against episodes n+1..m of the runs trained from "
+             "episode n+1. Welch's t-test of the difference (later minus from start).")
+    shown = pd.DataFrame({
+        "technique": table["technique"], "trainer": table["trainer"],
+        "from start": table["from start"], "after prior learning": table["after prior learning"],
+        "window": table["window"],
+        "mean from start": [_num(x) for x in table["mean_start"]],
+        "mean after prior": [_num(x) for x in table["mean_later"]],
+        "difference (95% CI)": [_ci(d, lo, hi) for d, lo, hi in
+                                zip(table["diff"], table["ci_low"], table["ci_high"], strict=True)],
+        "p": [_p(p) for p in table["p"]],
+    })
+    doc.table(shown)
+
+
 def _field(value: object) -> str:
     if isinstance(value, list | tuple | dict):
         return f"{len(value)} item(s)"
@@ -329,6 +351,7 @@ def render(episodes: pd.DataFrame, manifest: Mapping[str, Any], band: str = "ci"
         _comparisons(doc, task_runs, rng, alpha)
         _full_success(doc, task_runs, alpha)
         _sensitivity(doc, task_runs, task)
+        _prior_learning(doc, episodes[episodes["task"] == task])
     _provenance(doc, manifest)
     return doc
 
