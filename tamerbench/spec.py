@@ -20,6 +20,18 @@ from typing import Any
 
 import numpy as np
 
+from tamerbench.trainers.schema import (
+    DELAYS,
+    JUDGEMENTS,
+    KNOWLEDGE,
+    NON_NEGATIVE,
+    POSITIVE,
+    PRESS_MODES,
+    PRESSES,
+    PROBABILITY,
+    Interval,
+)
+
 TASKS = ("mountain_car", "cart_pole")
 VARIANTS = ("rl-library", "gym")
 TECHNIQUES = (
@@ -118,15 +130,91 @@ class CreditParams:
     extrapolate: bool = True
 
 
+def _choice(names: tuple[str, ...]) -> Any:
+    """A preset-resolved string field restricted to ``names``."""
+    return field(default=None, metadata={"choices": names})
+
+
+def _ranged(interval: Interval) -> Any:
+    """A preset-resolved number field restricted to ``interval``."""
+    return field(default=None, metadata={"range": interval})
+
+
 @dataclass(frozen=True)
 class TrainerParams:
-    """A simulated trainer (see docs/trainers.md). ``preset`` names a documented set.
+    """A simulated trainer (docs/trainers.md). Unset (``None``) fields take the preset's value.
 
     Attributes:
-        preset: Name of the trainer preset ("none" for runs without a trainer).
+        preset: Named parameter set ("none": no trainer); the other fields override it.
+        knowledge: "oracle" (the oracle Q), "noisy" (oracle + smooth noise) or "partial"
+            (Q of SARSA(lambda) stopped after ``partial_episodes`` episodes).
+        noise: Noise std as a multiple of the oracle's mean advantage spread (noisy knowledge).
+        noise_smooth: Noise correlation length: Gaussian sigma as a fraction of each state
+            dimension's range.
+        partial_episodes: SARSA(lambda) episodes behind partial knowledge.
+        knowledge_seed: Seed of the knowledge noise / partial run (unset: from the run seed).
+        judgement: "threshold" or "boltzmann" (logistic in the normalised advantage).
+        tolerance: Approve when the normalised advantage z = (Q(s,a) - max Q) / spread is
+            at least -tolerance.
+        band: Threshold judgement: silence when -tolerance - band <= z < -tolerance.
+        temperature: Boltzmann: P(approve) = 1 / (1 + exp(-(z + tolerance) / temperature)).
+        bias: Added to z before judging (positive values approve more).
+        mistake: Probability of flipping the sign of a judgement (Griffith's 1 - C).
+        drop_negative: Probability of withholding a disapproval (positivity bias).
+        max_presses: Most presses per judgement (intensity 1-3).
+        press2: Relative margin from the threshold at which a judgement gets 2 presses.
+        press3: Relative margin from the threshold at which a judgement gets 3 presses.
+        press_mode: "separate" (one +/-1 event per press) or "combined" (one +/-n event).
+        delay: True reaction delay: "fixed", "uniform", "gamma" or "lognormal".
+        delay_seconds: Fixed delay (seconds).
+        delay_lo: Uniform delay lower bound (seconds).
+        delay_hi: Uniform delay upper bound (seconds).
+        delay_shape: Gamma delay shape k.
+        delay_scale: Gamma delay scale theta (seconds).
+        delay_median: Lognormal delay median (seconds).
+        delay_sigma: Lognormal delay sigma (std of the log delay).
+        attend: Probability of judging a step at all (before fatigue).
+        min_gap: Least time between presses (seconds); a judgement that would press
+            sooner after the latest scheduled press is dropped.
+        fatigue_seconds: Feedback probability is multiplied by exp(-active / fatigue_seconds),
+            active = simulated seconds trained so far (0: no fatigue).
+        duty_on: On/off duty cycle: active for duty_on seconds of every duty_on + duty_off
+            on the simulated clock (0: always on).
+        duty_off: Off part of the duty cycle (seconds).
+        log: Reward log to replay (preset "replay"): CSV or JSONL, relative to the study file.
     """
 
     preset: str = "none"
+    knowledge: str | None = _choice(KNOWLEDGE)
+    noise: float | None = _ranged(NON_NEGATIVE)
+    noise_smooth: float | None = _ranged(NON_NEGATIVE)
+    partial_episodes: int | None = _ranged(NON_NEGATIVE)
+    knowledge_seed: int | None = _ranged(Interval(0, 2**63 - 1))
+    judgement: str | None = _choice(JUDGEMENTS)
+    tolerance: float | None = _ranged(PROBABILITY)
+    band: float | None = _ranged(PROBABILITY)
+    temperature: float | None = _ranged(NON_NEGATIVE)
+    bias: float | None = _ranged(Interval(-1, 1))
+    mistake: float | None = _ranged(PROBABILITY)
+    drop_negative: float | None = _ranged(PROBABILITY)
+    max_presses: int | None = _ranged(PRESSES)
+    press2: float | None = _ranged(PROBABILITY)
+    press3: float | None = _ranged(PROBABILITY)
+    press_mode: str | None = _choice(PRESS_MODES)
+    delay: str | None = _choice(DELAYS)
+    delay_seconds: float | None = _ranged(NON_NEGATIVE)
+    delay_lo: float | None = _ranged(NON_NEGATIVE)
+    delay_hi: float | None = _ranged(NON_NEGATIVE)
+    delay_shape: float | None = _ranged(POSITIVE)
+    delay_scale: float | None = _ranged(POSITIVE)
+    delay_median: float | None = _ranged(POSITIVE)
+    delay_sigma: float | None = _ranged(NON_NEGATIVE)
+    attend: float | None = _ranged(PROBABILITY)
+    min_gap: float | None = _ranged(NON_NEGATIVE)
+    fatigue_seconds: float | None = _ranged(NON_NEGATIVE)
+    duty_on: float | None = _ranged(NON_NEGATIVE)
+    duty_off: float | None = _ranged(NON_NEGATIVE)
+    log: str | None = None
 
 
 @dataclass(frozen=True)

@@ -5,6 +5,7 @@ from hypothesis import strategies as hs
 
 from tamerbench.trainers import events as ev
 from tamerbench.trainers import handcoded as hc
+from tamerbench.trainers.core import trainer_of
 
 
 def _pop_all(q, t_now=np.inf):
@@ -80,8 +81,9 @@ def test_knox_fixed_delay_and_no_randomness(delay):
     rng = np.random.default_rng(3)
     before = rng.bit_generator.state
     s = np.array([-0.4, -0.01])
+    tr = trainer_of(ev.TRAINER_KNOX, params)
     for i in range(3):
-        n = ev.trainer_emit(ev.TRAINER_KNOX, params, 0.2 * i, s, 0, s, rng, q)
+        n = ev.trainer_emit(tr, 0.2 * i, 1, i, s, 0, s, rng, q)
         assert n == 1
     assert rng.bit_generator.state == before
     got = _pop_all(q)
@@ -94,7 +96,8 @@ def test_trainer_none_and_presets():
     code, params = ev.trainer_preset("none")
     q = ev.make_queue(2)
     s = np.zeros(2)
-    assert ev.trainer_emit(code, params, 0.0, s, 2, s, np.random.default_rng(0), q) == 0
+    tr = trainer_of(code, params)
+    assert ev.trainer_emit(tr, 0.0, 1, 0, s, 2, s, np.random.default_rng(0), q) == 0
     assert q.count[0] == 0
     with pytest.raises(ValueError, match="unknown preset"):
         ev.trainer_preset("nobody")
