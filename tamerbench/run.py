@@ -24,6 +24,10 @@ so e.g. a technique that explores differently does not shift the start states.
 
 from __future__ import annotations
 
+import functools
+import os
+from dataclasses import replace
+from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
@@ -43,6 +47,7 @@ from tamerbench.credit import (
     make_credit_model,
 )
 from tamerbench.features import RBF, make_rbf, rbf_active
+from tamerbench.oracles import load_oracle
 from tamerbench.sarsa import (
     ACCUMULATING,
     REPLACING,
@@ -57,12 +62,20 @@ from tamerbench.sarsa import (
 )
 from tamerbench.spec import MODES, RunSpec, resolve
 from tamerbench.tasks import TASK_CODES, VARIANT_CODES, env_reset, env_step, task_info
+from tamerbench.trainers.build import make_trainer
+from tamerbench.trainers.core import Trainer
+from tamerbench.trainers.diagnostics import (
+    credit_share,
+    oracle_actions,
+    state_sample,
+    trainer_counts,
+)
 from tamerbench.trainers.events import (
     TRAINER_NONE,
     EventQueue,
     make_queue,
     queue_clear,
-    queue_pop_due,
+    queue_pop_due_judged,
     trainer_emit,
     trainer_preset,
 )
@@ -71,11 +84,17 @@ from tamerbench.trainers.events import (
 FEATURE_RANGE = {"mountain_car": (-1.0, 1.0), "cart_pole": (0.0, 1.0)}
 #: Bias feature of Ĥ's linear model (the layout of the original human models).
 HHAT_BIAS = 0.1
+#: Oracle artifacts: ``$TAMERBENCH_ORACLES``, else the repository's ``oracles/``.
+ORACLE_DIR = Path(os.environ.get("TAMERBENCH_ORACLES",
+                                 Path(__file__).resolve().parents[1] / "oracles"))
+#: States of the fixed sample on which argmax Ĥ is compared with the oracle's greedy action.
+AGREEMENT_STATES = 256
 
 #: Per-episode record fields returned by :func:`run`, in order.
 RECORD_FIELDS = (
     "episode", "reward", "steps", "terminated", "truncated", "capped",
-    "feedback_events", "training", "mean_beta", "agreement",
+    "feedback_events", "training", "mean_beta", "agreement", "presses", "active_seconds",
+    "credit_accuracy", "oracle_agreement",
 )
 
 SEQUENTIAL, SIMULTANEOUS = 0, 1
@@ -128,6 +147,10 @@ class Records(NamedTuple):
     training: np.ndarray
     mean_beta: np.ndarray
     agreement: np.ndarray
+    presses: np.ndarray
+    active_seconds: np.ndarray
+    credit_accuracy: np.ndarray
+    oracle_agreement: np.ndarray
 
 
 class Work(NamedTuple):
@@ -153,7 +176,7 @@ class Human(NamedTuple):
     rbf_h: RBF
     w_h: np.ndarray
     knn: hhat.KnnModel
-    trainer_params: np.ndarray
+    trainer: Trainer
     queue: EventQueue
     credit: CreditModel
     buf: CreditBuffer
@@ -163,6 +186,9 @@ class Human(NamedTuple):
     rbf_e: RBF
     elig: combine.Eligibility
     clock: np.ndarray  # [global step count]
+    credit_log: np.ndarray  # [sum of credit shares on the judged step, events counted]
+    sample: np.ndarray  # (n, dim) fixed states for the oracle agreement (n = 0: none)
+    sample_ref: np.ndarray  # (n,) the oracle's greedy action at each sample state
 
 
 # ----------------------------------------------------------------------------- per state
@@ -256,23 +282,25 @@ def _human_before(cfg: LoopConfig, hu: Human, wk: Work, action: int, training: b
         return
     t_now = hu.clock[0] * hu.credit.step_seconds
     while True:
-        has, t, h = queue_pop_due(hu.queue, t_now)
+        has, t, h, judged = queue_pop_due_judged(hu.queue, t_now)
         if not has:
             break
-        credit_apply_event(hu.buf, hu.credit, t, h)
+        share = credit_share(hu.credit, t, judged, credit_apply_event(hu.buf, hu.credit, t, h))
+        if not np.isnan(share):
+            hu.credit_log[0] += share
+            hu.credit_log[1] += 1.0
     _learn_ready(cfg, hu, t_now, False)
     credit_push_step(hu.buf, wk.state, action, t_now, training)
 
 
 @njit(cache=True, inline="always")
 def _human_after(cfg: LoopConfig, hu: Human, wk: Work, action: int, next_state: np.ndarray,
-                 training: bool, rng: np.random.Generator) -> int:
+                 training: bool, rng: np.random.Generator, episode: int, step: int) -> int:
     """After the env step: the trainer judges it; the eligibility traces grow or decay."""
     events = 0
     if training and cfg.trainer != TRAINER_NONE:
-        events = trainer_emit(cfg.trainer, hu.trainer_params, hu.clock[0] *
-                              hu.credit.step_seconds, wk.state, action, next_state, rng,
-                              hu.queue)
+        events = trainer_emit(hu.trainer, hu.clock[0] * hu.credit.step_seconds, episode, step,
+                              wk.state, action, next_state, rng, hu.queue)
     if cfg.mode == SIMULTANEOUS and cfg.hhat_kind != hhat.NONE:
         if training:
             off = 0 if cfg.elig_state_only else action * hu.rbf_e.block
@@ -312,7 +340,7 @@ def _agree(cfg: LoopConfig, wk: Work) -> int:
 def _episode(cfg: LoopConfig, tech: int, rbf: RBF, lr: Learner, hu: Human, cur: Work,
              nxt: Work, epsilon: float, beta_ep: float, training: bool,
              rng_env: np.random.Generator, rng_agent: np.random.Generator,
-             rng_trainer: np.random.Generator) -> tuple:
+             rng_trainer: np.random.Generator, episode: int) -> tuple:
     """Run one episode with technique ``tech`` (TAMER in sequential phase 1).
 
     Returns (return, steps, terminated, truncated, capped, feedback events, sum of the
@@ -336,7 +364,8 @@ def _episode(cfg: LoopConfig, tech: int, rbf: RBF, lr: Learner, hu: Human, cur: 
         nxt.state[:] = cur.state
         r, terminated = env_step(cfg.task, cfg.variant, nxt.state, a, rng_env)
         if human:
-            events += _human_after(cfg, hu, cur, a, nxt.state, training, rng_trainer)
+            events += _human_after(cfg, hu, cur, a, nxt.state, training, rng_trainer, episode,
+                                   steps)
         steps += 1
         total += r
         capped = (not terminated) and steps >= cfg.max_steps
@@ -372,9 +401,9 @@ def _episode(cfg: LoopConfig, tech: int, rbf: RBF, lr: Learner, hu: Human, cur: 
 def _train_phase(cfg: LoopConfig, rbf: RBF, lr: Learner, hu: Human, cur: Work, nxt: Work,
                  rng_train: np.random.Generator, rng_trainer: np.random.Generator) -> None:
     """Sequential phase 1: the trainer trains a TAMER-only agent; not counted (§3)."""
-    for _ in range(cfg.train_episodes):
+    for ep in range(cfg.train_episodes):
         _episode(cfg, combine.TAMER, rbf, lr, hu, cur, nxt, 0.0, 0.0, True, rng_train,
-                 rng_train, rng_trainer)
+                 rng_train, rng_trainer, ep + 1)
     if cfg.trainer != TRAINER_NONE:
         _learn_ready(cfg, hu, 0.0, True)
         queue_clear(hu.queue)
@@ -389,16 +418,21 @@ def _run_episodes(cfg: LoopConfig, rbf: RBF, lr: Learner, hu: Human, cur: Work, 
     if sequential:
         _train_phase(cfg, rbf, lr, hu, cur, nxt, rng_train, rng_trainer)
     epsilon = cfg.epsilon
+    agreement = _oracle_agreement(cfg, hu)
     for ep in range(cfg.episodes):
         training = (not sequential) and cfg.train_start <= ep < cfg.train_start + \
             cfg.train_episodes
         beta_ep = combine.sequential_beta(cfg.technique, cfg.beta0, cfg.beta_decay, ep)
+        before = _diagnostics_start(hu)
         out = _episode(cfg, cfg.technique, rbf, lr, hu, cur, nxt, epsilon, beta_ep, training,
-                       rng_env, rng_agent, rng_trainer)
+                       rng_env, rng_agent, rng_trainer, ep + 1)
         fold(lr, not cfg.keep_traces)
         if not sequential:
             combine.elig_decay(hu.elig, cfg.elig_episode_decay)
+        if training:  # Ĥ changes only while training is on
+            agreement = _oracle_agreement(cfg, hu)
         _record(rec, ep, out, training, cfg.hhat_kind != hhat.NONE)
+        _record_diagnostics(rec, ep, hu, before, agreement)
         epsilon *= cfg.epsilon_decay
 
 
@@ -414,6 +448,44 @@ def _record(rec: Records, ep: int, out: tuple, training: bool, has_hhat: bool) -
     rec.training[ep] = training
     rec.mean_beta[ep] = beta_sum / steps
     rec.agreement[ep] = agree / steps if has_hhat else np.nan
+
+
+@njit(cache=True)
+def _diagnostics_start(hu: Human) -> tuple[int, int, float]:
+    """Trainer totals at an episode's start; the credit log restarts."""
+    hu.credit_log[:] = 0.0
+    return trainer_counts(hu.trainer)
+
+
+@njit(cache=True)
+def _record_diagnostics(rec: Records, ep: int, hu: Human, before: tuple[int, int, float],
+                        agreement: float) -> None:
+    """Presses, active seconds, credit accuracy and oracle agreement of episode ``ep``."""
+    _, presses, active = trainer_counts(hu.trainer)
+    rec.presses[ep] = presses - before[1]
+    rec.active_seconds[ep] = active - before[2]
+    n = hu.credit_log[1]
+    rec.credit_accuracy[ep] = hu.credit_log[0] / n if n > 0 else np.nan
+    rec.oracle_agreement[ep] = agreement
+
+
+@njit(cache=True)
+def _oracle_agreement(cfg: LoopConfig, hu: Human) -> float:
+    """Share of the fixed state sample on which argmax Ĥ is the oracle's greedy action."""
+    n = hu.sample.shape[0]
+    if n == 0 or cfg.hhat_kind == hhat.NONE:
+        return np.nan
+    h = np.zeros(cfg.n_actions)
+    hits = 0
+    for i in range(n):
+        state = hu.sample[i]
+        k = 0
+        if cfg.hhat_kind != hhat.KNN:
+            k = rbf_active(hu.rbf_h, state, hu.s_idx, hu.s_val)
+        hhat.predict(cfg.hhat_kind, hu.rbf_h, hu.w_h, hu.knn, cfg.n_actions, state, hu.s_idx,
+                     hu.s_val, k, h)
+        hits += int(np.argmax(h) == hu.sample_ref[i])
+    return hits / n
 
 
 # ----------------------------------------------------------------------------- Python side
@@ -484,7 +556,8 @@ def _make_work(spec: RunSpec, rbf: RBF, rbf_h: RBF, rbf_e: RBF, n_actions: int) 
 def _make_records(n: int) -> Records:
     return Records(np.zeros(n), np.zeros(n, np.int64), np.zeros(n, np.bool_),
                    np.zeros(n, np.bool_), np.zeros(n, np.bool_), np.zeros(n, np.int64),
-                   np.zeros(n, np.bool_), np.zeros(n), np.zeros(n))
+                   np.zeros(n, np.bool_), np.zeros(n), np.zeros(n), np.zeros(n, np.int64),
+                   np.zeros(n), np.zeros(n), np.zeros(n))
 
 
 def _hhat_weights(spec: RunSpec, rbf_h: RBF, n_actions: int) -> np.ndarray:
@@ -496,18 +569,43 @@ def _hhat_weights(spec: RunSpec, rbf_h: RBF, n_actions: int) -> np.ndarray:
 def _make_human(spec: RunSpec, cfg: LoopConfig, rbf_h: RBF, rbf_e: RBF) -> Human:
     info = task_info(spec.task)
     n_train = cfg.train_episodes * cfg.max_steps if cfg.hhat_kind == hhat.KNN else 0
-    params = trainer_preset(spec.trainer.preset)[1]
+    preset = spec.trainer.preset if cfg.trainer != TRAINER_NONE else "none"
+    trainer = make_trainer(replace(spec.trainer, preset=preset), spec.task, spec.variant,
+                           step_seconds=spec.credit.step_seconds, oracle_dir=ORACLE_DIR,
+                           seed=child_seed(spec, "knowledge"))
     credit = make_credit_model(spec.credit)
+    sample, ref = _agreement_sample(spec.task, spec.variant) if uses_hhat(spec) else _NO_SAMPLE
     m = max(rbf_h.max_active, 1)
     e_size = rbf_e.n_state if cfg.elig_state_only else cfg.n_actions * rbf_e.block
     return Human(rbf_h, _hhat_weights(spec, rbf_h, cfg.n_actions),
-                 hhat.make_knn(cfg.n_actions, info.low, info.high, n_train), params,
+                 hhat.make_knn(cfg.n_actions, info.low, info.high, n_train), trainer,
                  make_queue(256), credit, make_credit_buffer(credit, info.obs_dim),
                  np.zeros(info.obs_dim), np.zeros(m, np.int64), np.zeros(m),
-                 rbf_e, combine.make_eligibility(e_size), np.zeros(1, np.int64))
+                 rbf_e, combine.make_eligibility(e_size), np.zeros(1, np.int64), np.zeros(2),
+                 sample, ref)
 
 
-GENERATOR_NAMES = ("env", "agent", "trainer", "hhat", "train")
+_NO_SAMPLE = (np.zeros((0, 1)), np.zeros(0, np.int64))
+
+
+@functools.cache
+def _agreement_sample(task: str, variant: str) -> tuple[np.ndarray, np.ndarray]:
+    """The fixed state sample (seed 0) and the oracle's greedy actions; empty if no oracle."""
+    try:
+        oracle, _ = load_oracle(task, variant, ORACLE_DIR)
+    except FileNotFoundError:
+        return _NO_SAMPLE
+    states = state_sample(task, AGREEMENT_STATES, 0, oracle)
+    return states, oracle_actions(oracle, states)
+
+
+#: Purposes of the run's random streams, in spawn order (append only: order fixes seeds).
+GENERATOR_NAMES = ("env", "agent", "trainer", "hhat", "train", "knowledge")
+
+
+def child_seed(spec: RunSpec, purpose: str) -> np.random.SeedSequence:
+    """The run's SeedSequence child for ``purpose`` (one of :data:`GENERATOR_NAMES`)."""
+    return spec.seed_sequence().spawn(len(GENERATOR_NAMES))[GENERATOR_NAMES.index(purpose)]
 
 
 def generators(spec: RunSpec) -> dict[str, np.random.Generator]:

@@ -191,7 +191,8 @@ def test_fixed_hhat_path_resolves_against_study_folder(tmp_path):
     (folder / "w.json").write_text(json.dumps({"weights": [0.0]}))
     text = make(defaults=DEFAULTS + '\nhhat.kind = "fixed"\nhhat.path = "w.json"')
     study = load_study(write(folder, text))
-    assert {s.hhat.path for s in study.specs} == {str((folder / "w.json").resolve())}
+    with_hhat = {s.hhat.path for s in study.specs if s.technique != "sarsa"}
+    assert with_hhat == {str((folder / "w.json").resolve())}
 
 
 def test_parse_is_pure_and_hash_is_of_text(tmp_path):
