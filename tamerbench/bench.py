@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from tamerbench.spec import RunSpec, SarsaParams
+from tamerbench.spec import HhatParams, RunSpec, SarsaParams, TrainerParams
 
 CONFIGS: dict[str, tuple[str, RunSpec]] = {
     "mc-sarsa-8x8": ("SARSA(λ), mountain car rl-library, 8×8 RBFs",
@@ -35,6 +35,14 @@ CONFIGS: dict[str, tuple[str, RunSpec]] = {
                              sarsa=SarsaParams(rbf_per_dim=4, rel_width=0.5))),
     "cp-sarsa-8^4": ("SARSA(λ), cart pole rl-library, Knox's 8⁴ RBFs",
                      RunSpec(task="cart_pole", episodes=60)),
+    "mc-seq-ab-40x40": ("sequential action biasing, frozen linear Ĥ on 40×40 RBFs",
+                        RunSpec(task="mountain_car", episodes=100, technique="action_biasing",
+                                beta=10.0, hhat=HhatParams(kind="linear"))),
+    "mc-sim-cs-40x40": ("simultaneous control sharing, linear Ĥ, typical trainer for 16 "
+                        "episodes, eligibility module",
+                        RunSpec(task="mountain_car", episodes=100, technique="control_sharing",
+                                mode="simultaneous", cs=2.0, train_episodes=16,
+                                trainer=TrainerParams("typical"))),
 }
 
 #: The configuration that is also timed on the pure-Python path (kept short).
@@ -129,6 +137,26 @@ def gymnasium_loop(n_steps: int = 20000, per_dim: int = 8, seed: int = 0) -> dic
     return {"steps_per_s": n_steps / (time.perf_counter() - start), "steps": n_steps}
 
 
+def knn_query_cost(samples: int = 10_000, queries: int = 2000, seed: int = 0) -> dict[str, float]:
+    """Microseconds per k-NN Ĥ prediction (both cart-pole actions) after ``samples`` samples."""
+    from tamerbench import hhat
+    from tamerbench.tasks import task_info
+
+    info = task_info("cart_pole")
+    rng = np.random.default_rng(seed)
+    model = hhat.make_knn(2, info.low, info.high, samples)
+    for i in range(samples):
+        hhat.knn_add(model, i % 2, rng.uniform(info.low, info.high), float(rng.normal()))
+    states = rng.uniform(info.low, info.high, size=(queries, 4))
+    out = np.zeros(2)
+    hhat.knn_predict(model, states[0], out)
+    start = time.perf_counter()
+    for s in states:
+        hhat.knn_predict(model, s, out)
+    per = (time.perf_counter() - start) / queries
+    return {"us_per_query": per * 1e6, "steps_per_s": 1.0 / per, "steps": queries}
+
+
 def bench(only: list[str] | None = None, quick: bool = False) -> list[dict[str, Any]]:
     """Measure every (or the named) configuration; returns one row per configuration."""
     rows = []
@@ -148,18 +176,22 @@ def bench(only: list[str] | None = None, quick: bool = False) -> list[dict[str, 
         loop = gymnasium_loop(5000 if quick else 20000)
         rows.append({"name": "gymnasium-loop", "label": "Python loop over gymnasium.make, "
                      "numpy 8×8 RBFs", "path": "python", **loop})
+    if not only or "knn-query-10k" in only:
+        rows.append({"name": "knn-query-10k", "label": "k-NN Ĥ prediction, cart pole, 10,000 "
+                     "samples (queries/s)", "path": "compiled", **knn_query_cost()})
     return rows
 
 
 def format_table(rows: list[dict[str, Any]]) -> str:
-    """Plain-text table of benchmark rows."""
-    head = f"{'configuration':<16} {'path':<34} {'steps/s':>12} {'compile s':>10} {'load s':>7}"
+    """Plain-text table of benchmark rows (k-NN row: queries/s and microseconds per query)."""
+    head = (f"{'configuration':<18} {'path':<34} {'steps/s':>12} {'us/step':>8} "
+            f"{'compile s':>10} {'load s':>7}")
     lines = [head, "-" * len(head)]
     for r in rows:
         comp = f"{r['compile_s']:.2f}" if "compile_s" in r else "-"
         load = f"{r['load_s']:.2f}" if "load_s" in r else "-"
-        lines.append(f"{r['name']:<16} {r['path']:<34} {r['steps_per_s']:>12,.0f} "
-                     f"{comp:>10} {load:>7}")
+        lines.append(f"{r['name']:<18} {r['path']:<34} {r['steps_per_s']:>12,.0f} "
+                     f"{1e6 / r['steps_per_s']:>8.2f} {comp:>10} {load:>7}")
     return "\n".join(lines)
 
 
@@ -167,7 +199,7 @@ def cli_bench(args: Any) -> int:
     """Handler of ``tamerbench bench``."""
     only = args.only.split(",") if args.only else None
     if only:
-        known = set(CONFIGS) | {"gymnasium-loop"}
+        known = set(CONFIGS) | {"gymnasium-loop", "knn-query-10k"}
         bad = [n for n in only if n not in known]
         if bad:
             from tamerbench.errors import UserError

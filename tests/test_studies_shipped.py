@@ -1,4 +1,4 @@
-"""Every study file shipped in studies/ validates (CI validates them; it runs only the quickstart)."""
+"""Every study file in studies/ validates (CI validates them all and runs only the quickstart)."""
 
 from pathlib import Path
 
@@ -21,4 +21,5 @@ def test_shipped_study_validates(path):
 
 def test_the_paper_studies_are_shipped():
     names = {p.stem for p in STUDIES}
-    assert {"quickstart", "paper-seq-mc"} <= names
+    assert {"quickstart", "paper-seq-mc", "paper-seq-cp", "paper-sim-mc", "paper-sim-cp",
+            "robustness-mistakes", "robustness-delay"} <= names
