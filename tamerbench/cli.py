@@ -50,7 +50,8 @@ def _add_oracle(sub: argparse._SubParsersAction) -> None:
     p.add_argument("task", nargs="?", default=None,
                    help="mountain_car or cart_pole (check: all if omitted)")
     p.add_argument("--variant", default=None, help="rl-library or gym (default: both)")
-    p.add_argument("--dir", default="oracles", help="oracle folder (default: oracles/)")
+    p.add_argument("--dir", default=None,
+                   help="oracle folder (default: $TAMERBENCH_ORACLES, else the repo's oracles/)")
     p.set_defaults(handler="tamerbench.oracles:cli_oracle")
 
 

@@ -65,6 +65,9 @@ class Oracle(NamedTuple):
     q: np.ndarray
 
 
+#: Where the artifacts live: ``$TAMERBENCH_ORACLES``, else the repository's ``oracles/``.
+ORACLE_DIR = Path(os.environ.get("TAMERBENCH_ORACLES",
+                                 Path(__file__).resolve().parents[1] / "oracles"))
 EVAL_EPISODES = 10_000
 """Episodes of the greedy evaluation recorded in the metadata and re-run by the check."""
 EVAL_SEED = 20120604
@@ -504,7 +507,7 @@ def save_oracle(
 
 
 def load_oracle(
-    task: str, variant: str, directory: str | os.PathLike[str] = "oracles"
+    task: str, variant: str, directory: str | os.PathLike[str] = ORACLE_DIR
 ) -> tuple[Oracle, dict[str, Any]]:
     """Load the oracle of (task, variant) from ``directory``; q comes back as float64.
 
@@ -544,7 +547,7 @@ check with `tamerbench oracle check`, which re-runs the recorded greedy evaluati
 """
 
 
-def build_table(directory: str | os.PathLike[str] = "oracles") -> str:
+def build_table(directory: str | os.PathLike[str] = ORACLE_DIR) -> str:
     """Markdown table of the oracles present in ``directory`` (from their JSON and files)."""
     lines = [
         "| task | variant | method | grid | discount | size | build | sweeps "
@@ -570,7 +573,7 @@ def build_table(directory: str | os.PathLike[str] = "oracles") -> str:
     return "\n".join(lines) + "\n"
 
 
-def write_readme(directory: str | os.PathLike[str] = "oracles") -> None:
+def write_readme(directory: str | os.PathLike[str] = ORACLE_DIR) -> None:
     """(Re)write ``<directory>/README.md`` with the build table, atomically."""
     path = Path(directory) / "README.md"
     text = _README_HEAD + build_table(directory)
@@ -613,7 +616,7 @@ def _shape_problem(task: str, variant: str, oracle: Oracle, meta: dict[str, Any]
 
 
 def check_oracle(
-    task: str, variant: str, directory: str | os.PathLike[str] = "oracles"
+    task: str, variant: str, directory: str | os.PathLike[str] = ORACLE_DIR
 ) -> dict[str, Any]:
     """Re-measure the stored oracle's greedy policy with the recorded episodes and seed.
 
@@ -683,17 +686,18 @@ def cli_oracle(args: argparse.Namespace) -> int:
     if args.action == "build" and args.task is None:
         raise UserError("oracle build needs a task: mountain_car or cart_pole")
     pairs = _targets(args)
+    directory = args.dir if args.dir is not None else ORACLE_DIR
     if args.action == "build":
         for task, variant in pairs:
             oracle, meta = build_oracle(task, variant)
-            save_oracle(_stem(task, variant, args.dir), oracle, meta)
+            save_oracle(_stem(task, variant, directory), oracle, meta)
             print(f"built {task}/{variant} in {meta['build_seconds']:.1f} s "
                   f"({meta['iterations']} sweeps): {_summary(meta['greedy'])}")
-        write_readme(args.dir)
+        write_readme(directory)
         return 0
     failed = 0
     for task, variant in pairs:
-        res = check_oracle(task, variant, args.dir)
+        res = check_oracle(task, variant, directory)
         if res["ok"]:
             print(f"ok {task}/{variant} ({res['seconds']:.1f} s): {_summary(res['measured'])}")
         else:

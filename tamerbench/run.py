@@ -25,9 +25,7 @@ so e.g. a technique that explores differently does not shift the start states.
 from __future__ import annotations
 
 import functools
-import os
 from dataclasses import replace
-from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
@@ -47,7 +45,7 @@ from tamerbench.credit import (
     make_credit_model,
 )
 from tamerbench.features import RBF, make_rbf, rbf_active
-from tamerbench.oracles import load_oracle
+from tamerbench.oracles import ORACLE_DIR, load_oracle
 from tamerbench.sarsa import (
     ACCUMULATING,
     REPLACING,
@@ -84,9 +82,6 @@ from tamerbench.trainers.events import (
 FEATURE_RANGE = {"mountain_car": (-1.0, 1.0), "cart_pole": (0.0, 1.0)}
 #: Bias feature of Ĥ's linear model (the layout of the original human models).
 HHAT_BIAS = 0.1
-#: Oracle artifacts: ``$TAMERBENCH_ORACLES``, else the repository's ``oracles/``.
-ORACLE_DIR = Path(os.environ.get("TAMERBENCH_ORACLES",
-                                 Path(__file__).resolve().parents[1] / "oracles"))
 #: States of the fixed sample on which argmax Ĥ is compared with the oracle's greedy action.
 AGREEMENT_STATES = 256
 

@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from tamerbench.oracles import ORACLE_DIR
 from tamerbench.spec import TrainerParams
 from tamerbench.tasks import task_info
 from tamerbench.trainers import core
@@ -78,7 +79,7 @@ def _log_path(log: str, base: str | os.PathLike[str] | None) -> Path:
 
 def make_trainer(params: TrainerParams, task: str, variant: str, *, step_seconds: float = 0.2,
                  seed: int | np.random.SeedSequence | None = None,
-                 oracle_dir: str | os.PathLike[str] = "oracles",
+                 oracle_dir: str | os.PathLike[str] = ORACLE_DIR,
                  base: str | os.PathLike[str] | None = None) -> Trainer:
     """The compiled-ready trainer of ``params`` for (task, variant).
 

@@ -25,7 +25,7 @@ from numba import njit
 from scipy.ndimage import gaussian_filter
 
 from tamerbench.features import RBF, rbf_active
-from tamerbench.oracles import Oracle, load_oracle
+from tamerbench.oracles import ORACLE_DIR, Oracle, load_oracle
 from tamerbench.sarsa import Learner, make_learner, q_values
 from tamerbench.spec import RunSpec
 
@@ -124,7 +124,7 @@ def partial_oracle(oracle: Oracle, task: str, variant: str, episodes: int, seed:
 
 
 def build_knowledge(cfg: dict, task: str, variant: str, seed: np.random.SeedSequence | None,
-                    oracle_dir: str | os.PathLike[str] = "oracles") -> Oracle:
+                    oracle_dir: str | os.PathLike[str] = ORACLE_DIR) -> Oracle:
     """The knowledge table of a resolved trainer config (``presets.resolve_trainer``).
 
     ``seed`` (required unless the knowledge is ``oracle``) seeds the noise generator, or
