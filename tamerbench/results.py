@@ -127,12 +127,11 @@ def run_frame(spec: RunSpec, arrays: Mapping[str, Any]) -> pd.DataFrame:
     """One row per episode: spec columns, the run's arrays, then the flattened parameters."""
     check_arrays(arrays)
     order = [c for c in RECORD_COLUMNS] + [c for c in arrays if c not in RECORD_COLUMNS]
-    frame = pd.DataFrame({name: np.asarray(arrays[name]) for name in order})
-    for i, (name, value) in enumerate(spec_columns(spec).items()):
-        frame.insert(i, name, value)
-    for name, value in param_columns(spec).items():
-        frame[name] = value
-    return frame
+    n = len(np.asarray(arrays[order[0]]))
+    columns: dict[str, Any] = {k: [v] * n for k, v in spec_columns(spec).items()}
+    columns.update((name, np.asarray(arrays[name])) for name in order)
+    columns.update((k, [v] * n) for k, v in param_columns(spec).items())
+    return pd.DataFrame(columns)
 
 
 def _parquet_bytes(spec: RunSpec, frame: pd.DataFrame) -> Callable[[IO[bytes]], None]:
