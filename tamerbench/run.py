@@ -165,12 +165,17 @@ class Work(NamedTuple):
     scratch: np.ndarray
 
 
-class Human(NamedTuple):
-    """Ĥ, the trainer, credit assignment and the eligibility module of one run."""
+class Model(NamedTuple):
+    """Ĥ: the linear (or fixed) weights on their RBF grid, and the k-NN model."""
 
     rbf_h: RBF
     w_h: np.ndarray
     knn: hhat.KnnModel
+
+
+class Feedback(NamedTuple):
+    """The trainer, its event queue and credit assignment on the simulated clock."""
+
     trainer: Trainer
     queue: EventQueue
     credit: CreditModel
@@ -178,10 +183,27 @@ class Human(NamedTuple):
     sample_state: np.ndarray
     s_idx: np.ndarray
     s_val: np.ndarray
-    rbf_e: RBF
-    elig: combine.Eligibility
     clock: np.ndarray  # [global step count]
     credit_log: np.ndarray  # [sum of credit shares on the judged step, events counted]
+
+
+class Influence(NamedTuple):
+    """The eligibility module that sets beta in simultaneous mode (§4.1)."""
+
+    rbf_e: RBF
+    elig: combine.Eligibility
+
+
+class Human(NamedTuple):
+    """Everything about the human side of a run.
+
+    The loop passes only the part a step needs (numba copies every array reference of a
+    tuple it passes, which is measurable per step for a tuple this large).
+    """
+
+    model: Model
+    feedback: Feedback
+    influence: Influence
     sample: np.ndarray  # (n, dim) fixed states for the oracle agreement (n = 0: none)
     sample_ref: np.ndarray  # (n,) the oracle's greedy action at each sample state
 
@@ -198,7 +220,7 @@ def _observe(cfg: LoopConfig, rbf: RBF, lr: Learner, wk: Work) -> None:
 
 
 @njit(cache=True)
-def _observe_human(cfg: LoopConfig, hu: Human, wk: Work, beta_ep: float) -> None:
+def _observe_human(cfg: LoopConfig, md: Model, inf: Influence, wk: Work, beta_ep: float) -> None:
     """Fill Ĥ and beta of every action at ``wk.state`` (after :func:`_observe`)."""
     k = wk.k[0]
     if cfg.hhat_kind != hhat.KNN:
@@ -207,31 +229,32 @@ def _observe_human(cfg: LoopConfig, hu: Human, wk: Work, beta_ep: float) -> None
             wk.h_idx[:k] = wk.idx[:k]
             wk.h_val[:k] = wk.val[:k]
         else:
-            wk.k[1] = rbf_active(hu.rbf_h, wk.state, wk.h_idx, wk.h_val)
-    hhat.predict(cfg.hhat_kind, hu.rbf_h, hu.w_h, hu.knn, cfg.n_actions, wk.state, wk.h_idx,
-                 wk.h_val, wk.k[1], wk.h)
+            wk.k[1] = rbf_active(md.rbf_h, wk.state, wk.h_idx, wk.h_val)
+        hhat.linear_predict(md.rbf_h, md.w_h, cfg.n_actions, wk.h_idx, wk.h_val, wk.k[1], wk.h)
+    else:
+        hhat.knn_predict(md.knn, wk.state, wk.h)
     if cfg.mode == SEQUENTIAL:
         wk.betas[:] = beta_ep
     else:
-        _eligibility_betas(cfg, hu, wk)
+        _eligibility_betas(cfg, inf, wk)
 
 
 @njit(cache=True, inline="always")
-def _eligibility_betas(cfg: LoopConfig, hu: Human, wk: Work) -> None:
+def _eligibility_betas(cfg: LoopConfig, inf: Influence, wk: Work) -> None:
     """Beta per action from the eligibility module (§4.1); one state-only beta for CS."""
     if cfg.e_shares_q_features:
         ek = wk.k[0]
         wk.e_idx[:ek] = wk.idx[:ek]
         wk.e_val[:ek] = wk.val[:ek]
     else:
-        ek = rbf_active(hu.rbf_e, wk.state, wk.e_idx, wk.e_val)
+        ek = rbf_active(inf.rbf_e, wk.state, wk.e_idx, wk.e_val)
     wk.k[2] = ek
     if cfg.elig_state_only:
-        wk.betas[:] = combine.elig_beta(hu.elig, wk.e_idx, wk.e_val, ek, cfg.cs, 0)
+        wk.betas[:] = combine.elig_beta(inf.elig, wk.e_idx, wk.e_val, ek, cfg.cs, 0)
         return
     for a in range(cfg.n_actions):
-        wk.betas[a] = combine.elig_beta(hu.elig, wk.e_idx, wk.e_val, ek, cfg.cs,
-                                        a * hu.rbf_e.block)
+        wk.betas[a] = combine.elig_beta(inf.elig, wk.e_idx, wk.e_val, ek, cfg.cs,
+                                        a * inf.rbf_e.block)
 
 
 @njit(cache=True, inline="always")
@@ -251,59 +274,60 @@ def _q_prime(tech: int, wk: Work, a: int) -> float:
 
 
 @njit(cache=True)
-def _learn_ready(cfg: LoopConfig, hu: Human, t_now: float, flush: bool) -> None:
+def _learn_ready(cfg: LoopConfig, md: Model, fb: Feedback, t_now: float, flush: bool) -> None:
     """Finalise steps that can receive no more credit and learn their samples (fn. 5)."""
     while True:
         if flush:
-            status, action, label, _, _ = credit_flush(hu.buf, hu.credit, hu.sample_state)
+            status, action, label, _, _ = credit_flush(fb.buf, fb.credit, fb.sample_state)
         else:
-            status, action, label, _, _ = credit_pop_ready(hu.buf, hu.credit, t_now,
-                                                           hu.sample_state)
+            status, action, label, _, _ = credit_pop_ready(fb.buf, fb.credit, t_now,
+                                                           fb.sample_state)
         if status == NOT_READY:
             return
         if status != SAMPLE:
             continue
-        k = 0
-        if cfg.hhat_kind != hhat.KNN:
-            k = rbf_active(hu.rbf_h, hu.sample_state, hu.s_idx, hu.s_val)
-        hhat.update(cfg.hhat_kind, hu.rbf_h, hu.w_h, hu.knn, action, hu.sample_state,
-                    hu.s_idx, hu.s_val, k, label, cfg.hhat_lr)
+        if cfg.hhat_kind == hhat.KNN:
+            hhat.knn_add(md.knn, action, fb.sample_state, label)
+        elif cfg.hhat_kind == hhat.LINEAR:
+            k = rbf_active(md.rbf_h, fb.sample_state, fb.s_idx, fb.s_val)
+            hhat.linear_update(md.rbf_h, md.w_h, action, fb.s_idx, fb.s_val, k, label,
+                               cfg.hhat_lr)
 
 
-@njit(cache=True, inline="always")
-def _human_before(cfg: LoopConfig, hu: Human, wk: Work, action: int, training: bool) -> None:
+@njit(cache=True)
+def _human_before(cfg: LoopConfig, md: Model, fb: Feedback, wk: Work, action: int,
+                  training: bool) -> None:
     """At the start of a step: deliver due rewards, learn ready samples, log this step."""
-    if cfg.trainer == TRAINER_NONE:
-        return
-    t_now = hu.clock[0] * hu.credit.step_seconds
+    t_now = fb.clock[0] * fb.credit.step_seconds
     while True:
-        has, t, h, judged = queue_pop_due_judged(hu.queue, t_now)
+        has, t, h, judged = queue_pop_due_judged(fb.queue, t_now)
         if not has:
             break
-        share = credit_share(hu.credit, t, judged, credit_apply_event(hu.buf, hu.credit, t, h))
+        share = credit_share(fb.credit, t, judged, credit_apply_event(fb.buf, fb.credit, t, h))
         if not np.isnan(share):
-            hu.credit_log[0] += share
-            hu.credit_log[1] += 1.0
-    _learn_ready(cfg, hu, t_now, False)
-    credit_push_step(hu.buf, wk.state, action, t_now, training)
+            fb.credit_log[0] += share
+            fb.credit_log[1] += 1.0
+    _learn_ready(cfg, md, fb, t_now, False)
+    credit_push_step(fb.buf, wk.state, action, t_now, training)
 
 
-@njit(cache=True, inline="always")
-def _human_after(cfg: LoopConfig, hu: Human, wk: Work, action: int, next_state: np.ndarray,
-                 training: bool, rng: np.random.Generator, episode: int, step: int) -> int:
-    """After the env step: the trainer judges it; the eligibility traces grow or decay."""
-    events = 0
-    if training and cfg.trainer != TRAINER_NONE:
-        events = trainer_emit(hu.trainer, hu.clock[0] * hu.credit.step_seconds, episode, step,
-                              wk.state, action, next_state, rng, hu.queue)
-    if cfg.mode == SIMULTANEOUS and cfg.hhat_kind != hhat.NONE:
-        if training:
-            off = 0 if cfg.elig_state_only else action * hu.rbf_e.block
-            combine.elig_train(hu.elig, wk.e_idx, wk.e_val, wk.k[2], cfg.elig_a, off)
-        else:
-            combine.elig_decay(hu.elig, cfg.elig_step_decay)
-    hu.clock[0] += 1
-    return events
+@njit(cache=True)
+def _trainer_step(fb: Feedback, wk: Work, action: int, next_state: np.ndarray,
+                  rng: np.random.Generator, episode: int, step: int) -> int:
+    """After the env step of a training step: the trainer judges it (events queued)."""
+    return trainer_emit(fb.trainer, fb.clock[0] * fb.credit.step_seconds, episode, step,
+                        wk.state, action, next_state, rng, fb.queue)
+
+
+@njit(cache=True)
+def _influence_step(cfg: LoopConfig, inf: Influence, wk: Work, action: int,
+                    training: bool) -> None:
+    """Eligibility traces grow on training steps and decay on the others (§4.1)."""
+    if training:
+        off = 0 if cfg.elig_state_only else action * inf.rbf_e.block
+        combine.elig_train(inf.elig, wk.e_idx, wk.e_val, wk.k[2], cfg.elig_a, off)
+    else:
+        combine.elig_decay(inf.elig, cfg.elig_step_decay)
 
 
 # ----------------------------------------------------------------------------- one episode
@@ -332,8 +356,9 @@ def _agree(cfg: LoopConfig, wk: Work) -> int:
 
 
 @njit(cache=True)
-def _episode(cfg: LoopConfig, tech: int, rbf: RBF, lr: Learner, hu: Human, cur: Work,
-             nxt: Work, epsilon: float, beta_ep: float, training: bool,
+def _episode(cfg: LoopConfig, tech: int, rbf: RBF, lr: Learner, md: Model, fb: Feedback,
+             inf: Influence, cur: Work, nxt: Work, epsilon: float, beta_ep: float,
+             training: bool,
              rng_env: np.random.Generator, rng_agent: np.random.Generator,
              rng_trainer: np.random.Generator, episode: int) -> tuple:
     """Run one episode with technique ``tech`` (TAMER in sequential phase 1).
@@ -342,10 +367,12 @@ def _episode(cfg: LoopConfig, tech: int, rbf: RBF, lr: Learner, hu: Human, cur: 
     chosen actions' beta, steps where argmax Ĥ = argmax Q).
     """
     human = cfg.hhat_kind != hhat.NONE
+    trainer = human and cfg.trainer != TRAINER_NONE
+    influence = human and cfg.mode == SIMULTANEOUS
     env_reset(cfg.task, cfg.variant, cur.state, rng_env)
     _observe(cfg, rbf, lr, cur)
     if human:
-        _observe_human(cfg, hu, cur, beta_ep)
+        _observe_human(cfg, md, inf, cur, beta_ep)
     a = _select(cfg, tech, cur, epsilon, -1, rng_agent)
     total, steps, events, beta_sum, agree = 0.0, 0, 0, 0.0, 0
     learn = tech != combine.TAMER
@@ -354,13 +381,17 @@ def _episode(cfg: LoopConfig, tech: int, rbf: RBF, lr: Learner, hu: Human, cur: 
         beta_sum += cur.betas[a]
         if human:
             agree += _agree(cfg, cur)
-        if human:
-            _human_before(cfg, hu, cur, a, training)
+        # outside training only pending steps and queued rewards need the credit machinery
+        if trainer and (training or fb.buf.count[0] > 0 or fb.queue.count[0] > 0):
+            _human_before(cfg, md, fb, cur, a, training)
         nxt.state[:] = cur.state
         r, terminated = env_step(cfg.task, cfg.variant, nxt.state, a, rng_env)
-        if human:
-            events += _human_after(cfg, hu, cur, a, nxt.state, training, rng_trainer, episode,
-                                   steps)
+        if trainer:
+            if training:
+                events += _trainer_step(fb, cur, a, nxt.state, rng_trainer, episode, steps)
+            fb.clock[0] += 1
+        if influence:
+            _influence_step(cfg, inf, cur, a, training)
         steps += 1
         total += r
         capped = (not terminated) and steps >= cfg.max_steps
@@ -375,7 +406,7 @@ def _episode(cfg: LoopConfig, tech: int, rbf: RBF, lr: Learner, hu: Human, cur: 
             break
         _observe(cfg, rbf, lr, nxt)
         if human:
-            _observe_human(cfg, hu, nxt, beta_ep)
+            _observe_human(cfg, md, inf, nxt, beta_ep)
         a2 = _select(cfg, tech, nxt, epsilon, a, rng_agent)
         if learn:
             td_update(lr, cfg.alpha * (delta + cfg.gamma * _q_prime(tech, nxt, a2)))
@@ -397,11 +428,11 @@ def _train_phase(cfg: LoopConfig, rbf: RBF, lr: Learner, hu: Human, cur: Work, n
                  rng_train: np.random.Generator, rng_trainer: np.random.Generator) -> None:
     """Sequential phase 1: the trainer trains a TAMER-only agent; not counted (§3)."""
     for ep in range(cfg.train_episodes):
-        _episode(cfg, combine.TAMER, rbf, lr, hu, cur, nxt, 0.0, 0.0, True, rng_train,
-                 rng_train, rng_trainer, ep + 1)
+        _episode(cfg, combine.TAMER, rbf, lr, hu.model, hu.feedback, hu.influence, cur, nxt,
+                 0.0, 0.0, True, rng_train, rng_train, rng_trainer, ep + 1)
     if cfg.trainer != TRAINER_NONE:
-        _learn_ready(cfg, hu, 0.0, True)
-        queue_clear(hu.queue)
+        _learn_ready(cfg, hu.model, hu.feedback, 0.0, True)
+        queue_clear(hu.feedback.queue)
 
 
 @njit(cache=True)
@@ -418,16 +449,16 @@ def _run_episodes(cfg: LoopConfig, rbf: RBF, lr: Learner, hu: Human, cur: Work, 
         training = (not sequential) and cfg.train_start <= ep < cfg.train_start + \
             cfg.train_episodes
         beta_ep = combine.sequential_beta(cfg.technique, cfg.beta0, cfg.beta_decay, ep)
-        before = _diagnostics_start(hu)
-        out = _episode(cfg, cfg.technique, rbf, lr, hu, cur, nxt, epsilon, beta_ep, training,
-                       rng_env, rng_agent, rng_trainer, ep + 1)
+        before = _diagnostics_start(hu.feedback)
+        out = _episode(cfg, cfg.technique, rbf, lr, hu.model, hu.feedback, hu.influence, cur,
+                       nxt, epsilon, beta_ep, training, rng_env, rng_agent, rng_trainer, ep + 1)
         fold(lr, not cfg.keep_traces)
         if not sequential:
-            combine.elig_decay(hu.elig, cfg.elig_episode_decay)
+            combine.elig_decay(hu.influence.elig, cfg.elig_episode_decay)
         if training:  # Ĥ changes only while training is on
             agreement = _oracle_agreement(cfg, hu)
         _record(rec, ep, out, training, cfg.hhat_kind != hhat.NONE)
-        _record_diagnostics(rec, ep, hu, before, agreement)
+        _record_diagnostics(rec, ep, hu.feedback, before, agreement)
         epsilon *= cfg.epsilon_decay
 
 
@@ -446,21 +477,21 @@ def _record(rec: Records, ep: int, out: tuple, training: bool, has_hhat: bool) -
 
 
 @njit(cache=True)
-def _diagnostics_start(hu: Human) -> tuple[int, int, float]:
+def _diagnostics_start(fb: Feedback) -> tuple[int, int, float]:
     """Trainer totals at an episode's start; the credit log restarts."""
-    hu.credit_log[:] = 0.0
-    return trainer_counts(hu.trainer)
+    fb.credit_log[:] = 0.0
+    return trainer_counts(fb.trainer)
 
 
 @njit(cache=True)
-def _record_diagnostics(rec: Records, ep: int, hu: Human, before: tuple[int, int, float],
+def _record_diagnostics(rec: Records, ep: int, fb: Feedback, before: tuple[int, int, float],
                         agreement: float) -> None:
     """Presses, active seconds, credit accuracy and oracle agreement of episode ``ep``."""
-    _, presses, active = trainer_counts(hu.trainer)
+    _, presses, active = trainer_counts(fb.trainer)
     rec.presses[ep] = presses - before[1]
     rec.active_seconds[ep] = active - before[2]
-    n = hu.credit_log[1]
-    rec.credit_accuracy[ep] = hu.credit_log[0] / n if n > 0 else np.nan
+    n = fb.credit_log[1]
+    rec.credit_accuracy[ep] = fb.credit_log[0] / n if n > 0 else np.nan
     rec.oracle_agreement[ep] = agreement
 
 
@@ -471,14 +502,15 @@ def _oracle_agreement(cfg: LoopConfig, hu: Human) -> float:
     if n == 0 or cfg.hhat_kind == hhat.NONE:
         return np.nan
     h = np.zeros(cfg.n_actions)
+    md, fb = hu.model, hu.feedback
     hits = 0
     for i in range(n):
         state = hu.sample[i]
         k = 0
         if cfg.hhat_kind != hhat.KNN:
-            k = rbf_active(hu.rbf_h, state, hu.s_idx, hu.s_val)
-        hhat.predict(cfg.hhat_kind, hu.rbf_h, hu.w_h, hu.knn, cfg.n_actions, state, hu.s_idx,
-                     hu.s_val, k, h)
+            k = rbf_active(md.rbf_h, state, fb.s_idx, fb.s_val)
+        hhat.predict(cfg.hhat_kind, md.rbf_h, md.w_h, md.knn, cfg.n_actions, state, fb.s_idx,
+                     fb.s_val, k, h)
         hits += int(np.argmax(h) == hu.sample_ref[i])
     return hits / n
 
@@ -572,12 +604,13 @@ def _make_human(spec: RunSpec, cfg: LoopConfig, rbf_h: RBF, rbf_e: RBF) -> Human
     sample, ref = _agreement_sample(spec.task, spec.variant) if uses_hhat(spec) else _NO_SAMPLE
     m = max(rbf_h.max_active, 1)
     e_size = rbf_e.n_state if cfg.elig_state_only else cfg.n_actions * rbf_e.block
-    return Human(rbf_h, _hhat_weights(spec, rbf_h, cfg.n_actions),
-                 hhat.make_knn(cfg.n_actions, info.low, info.high, n_train), trainer,
-                 make_queue(256), credit, make_credit_buffer(credit, info.obs_dim),
-                 np.zeros(info.obs_dim), np.zeros(m, np.int64), np.zeros(m),
-                 rbf_e, combine.make_eligibility(e_size), np.zeros(1, np.int64), np.zeros(2),
-                 sample, ref)
+    model = Model(rbf_h, _hhat_weights(spec, rbf_h, cfg.n_actions),
+                  hhat.make_knn(cfg.n_actions, info.low, info.high, n_train))
+    feedback = Feedback(trainer, make_queue(256), credit, make_credit_buffer(credit, info.obs_dim),
+                        np.zeros(info.obs_dim), np.zeros(m, np.int64), np.zeros(m),
+                        np.zeros(1, np.int64), np.zeros(2))
+    return Human(model, feedback, Influence(rbf_e, combine.make_eligibility(e_size)), sample,
+                 ref)
 
 
 _NO_SAMPLE = (np.zeros((0, 1)), np.zeros(0, np.int64))
