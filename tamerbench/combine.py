@@ -75,36 +75,34 @@ def select_action(tech: int, q: np.ndarray, h: np.ndarray, beta: float, epsilon:
     sarsa, reward_shaping: epsilon-greedy on Q; q_augmentation, action_biasing:
     epsilon-greedy on Q + beta * H (written into ``scratch``, at least ``len(q)`` long);
     control_sharing: see :func:`_control_sharing`; tamer: greedy on H. Ties follow
-    :func:`tamerbench.sarsa.argmax_ties`.
+    :func:`tamerbench.sarsa.argmax_ties`. One beta for every action; the loop calls
+    :func:`select_action_betas`.
     """
-    if tech == TAMER:
-        return argmax_ties(h, prev_action, knox_ties, rng)
-    if tech == CONTROL_SHARING:
-        return _control_sharing(q, h, beta, epsilon, prev_action, knox_ties, rng)
-    if tech == Q_AUGMENTATION or tech == ACTION_BIASING:
-        n = q.shape[0]
-        for a in range(n):
-            scratch[a] = q[a] + beta * h[a]
-        return egreedy(scratch[:n], epsilon, prev_action, knox_ties, rng)
-    return egreedy(q, epsilon, prev_action, knox_ties, rng)
+    betas = np.full(q.shape[0], beta)
+    return select_action_betas(tech, q, h, betas, epsilon, prev_action, knox_ties, rng,
+                               scratch)
 
 
 @njit(cache=True)
 def select_action_betas(tech: int, q: np.ndarray, h: np.ndarray, betas: np.ndarray,
                         epsilon: float, prev_action: int, knox_ties: bool,
                         rng: np.random.Generator, scratch: np.ndarray) -> int:
-    """As :func:`select_action` with one beta per action (simultaneous mode, §4.1).
+    """As :func:`select_action` with one beta per action (the loop's entry point).
 
-    q_augmentation and action_biasing use Q(s, a) + betas[a] * H(s, a), where betas[a]
-    comes from the eligibility module at the state-action (s, a); control_sharing uses
+    q_augmentation and action_biasing use Q(s, a) + betas[a] * H(s, a); in simultaneous
+    mode betas[a] comes from the eligibility module at (s, a) (§4.1). control_sharing uses
     the state-only ``betas[0]``; the other techniques ignore ``betas``.
     """
+    if tech == TAMER:
+        return argmax_ties(h, prev_action, knox_ties, rng)
+    if tech == CONTROL_SHARING:
+        return _control_sharing(q, h, betas[0], epsilon, prev_action, knox_ties, rng)
     if tech == Q_AUGMENTATION or tech == ACTION_BIASING:
         n = q.shape[0]
         for a in range(n):
             scratch[a] = q[a] + betas[a] * h[a]
         return egreedy(scratch[:n], epsilon, prev_action, knox_ties, rng)
-    return select_action(tech, q, h, betas[0], epsilon, prev_action, knox_ties, rng, scratch)
+    return egreedy(q, epsilon, prev_action, knox_ties, rng)
 
 
 @njit(cache=True)

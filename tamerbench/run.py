@@ -211,12 +211,13 @@ class Human(NamedTuple):
 # ----------------------------------------------------------------------------- per state
 
 
-@njit(cache=True, inline="always")
-def _observe(cfg: LoopConfig, rbf: RBF, lr: Learner, wk: Work) -> None:
-    """Featurise ``wk.state`` and fill Q of every action."""
-    k = rbf_active(rbf, wk.state, wk.idx, wk.val)
-    wk.k[0] = k
-    q_values(lr, rbf.block, rbf.n_state, rbf.bias, cfg.n_actions, wk.idx, wk.val, k, wk.q)
+@njit(cache=True)
+def _observe(cfg: LoopConfig, rbf: RBF, lr: Learner, state: np.ndarray, idx: np.ndarray,
+             val: np.ndarray, ks: np.ndarray, q: np.ndarray) -> None:
+    """Featurise ``state`` and fill Q of every action (arrays of a :class:`Work`)."""
+    k = rbf_active(rbf, state, idx, val)
+    ks[0] = k
+    q_values(lr, rbf.block, rbf.n_state, rbf.bias, cfg.n_actions, idx, val, k, q)
 
 
 @njit(cache=True)
@@ -257,17 +258,7 @@ def _eligibility_betas(cfg: LoopConfig, inf: Influence, wk: Work) -> None:
                                         a * inf.rbf_e.block)
 
 
-@njit(cache=True, inline="always")
-def _select(cfg: LoopConfig, tech: int, wk: Work, epsilon: float, prev: int,
-            rng: np.random.Generator) -> int:
-    return combine.select_action_betas(tech, wk.q, wk.h, wk.betas, epsilon, prev,
-                                       cfg.knox_ties, rng, wk.scratch)
 
-
-@njit(cache=True, inline="always")
-def _q_prime(tech: int, wk: Work, a: int) -> float:
-    """Q'(s, a) of the TD error: Q + beta * Ĥ under Q augmentation (§3.1)."""
-    return combine.td_value(tech, wk.q[a], wk.h[a], wk.betas[a])
 
 
 # ----------------------------------------------------------------------------- the human
@@ -333,24 +324,22 @@ def _influence_step(cfg: LoopConfig, inf: Influence, wk: Work, action: int,
 # ----------------------------------------------------------------------------- one episode
 
 
-@njit(cache=True, inline="always")
-def _mark(cfg: LoopConfig, rbf: RBF, lr: Learner, action: int, wk: Work) -> None:
-    raise_traces(lr, rbf.block, rbf.n_state, rbf.bias, action, wk.idx, wk.val, wk.k[0],
-                 cfg.trace_mode)
+@njit(cache=True)
+def _mark(cfg: LoopConfig, rbf: RBF, lr: Learner, action: int, idx: np.ndarray,
+          val: np.ndarray, k: int) -> None:
+    raise_traces(lr, rbf.block, rbf.n_state, rbf.bias, action, idx, val, k, cfg.trace_mode)
     if cfg.zero_other_traces:
-        zero_other_traces(lr, rbf.block, rbf.n_state, cfg.n_actions, action, wk.idx, wk.k[0])
+        zero_other_traces(lr, rbf.block, rbf.n_state, cfg.n_actions, action, idx, k)
 
 
-@njit(cache=True, inline="always")
-def _agree(cfg: LoopConfig, wk: Work) -> int:
+@njit(cache=True)
+def _agree(cfg: LoopConfig, q: np.ndarray, h: np.ndarray) -> int:
     """1 if argmax Ĥ equals argmax Q at this state (first index on ties), else 0."""
-    if cfg.hhat_kind == hhat.NONE:
-        return 0
     bh, bq = 0, 0
     for a in range(1, cfg.n_actions):
-        if wk.h[a] > wk.h[bh]:
+        if h[a] > h[bh]:
             bh = a
-        if wk.q[a] > wk.q[bq]:
+        if q[a] > q[bq]:
             bq = a
     return int(bh == bq)
 
@@ -370,17 +359,18 @@ def _episode(cfg: LoopConfig, tech: int, rbf: RBF, lr: Learner, md: Model, fb: F
     trainer = human and cfg.trainer != TRAINER_NONE
     influence = human and cfg.mode == SIMULTANEOUS
     env_reset(cfg.task, cfg.variant, cur.state, rng_env)
-    _observe(cfg, rbf, lr, cur)
+    _observe(cfg, rbf, lr, cur.state, cur.idx, cur.val, cur.k, cur.q)
     if human:
         _observe_human(cfg, md, inf, cur, beta_ep)
-    a = _select(cfg, tech, cur, epsilon, -1, rng_agent)
+    a = combine.select_action_betas(tech, cur.q, cur.h, cur.betas, epsilon, -1,
+                                    cfg.knox_ties, rng_agent, cur.scratch)
     total, steps, events, beta_sum, agree = 0.0, 0, 0, 0.0, 0
     learn = tech != combine.TAMER
     while True:
-        q_sa = _q_prime(tech, cur, a)
+        q_sa = combine.td_value(tech, cur.q[a], cur.h[a], cur.betas[a])
         beta_sum += cur.betas[a]
         if human:
-            agree += _agree(cfg, cur)
+            agree += _agree(cfg, cur.q, cur.h)
         # outside training only pending steps and queued rewards need the credit machinery
         if trainer and (training or fb.buf.count[0] > 0 or fb.queue.count[0] > 0):
             _human_before(cfg, md, fb, cur, a, training)
@@ -399,17 +389,19 @@ def _episode(cfg: LoopConfig, tech: int, rbf: RBF, lr: Learner, md: Model, fb: F
         terminated = terminated or (capped and cfg.cap_terminal)
         delta = combine.shaped_reward(tech, r, cur.betas[a], cur.h[a]) - q_sa
         if learn:
-            _mark(cfg, rbf, lr, a, cur)
+            _mark(cfg, rbf, lr, a, cur.idx, cur.val, cur.k[0])
         if terminated:
             if learn:
                 td_update(lr, cfg.alpha * delta)
             break
-        _observe(cfg, rbf, lr, nxt)
+        _observe(cfg, rbf, lr, nxt.state, nxt.idx, nxt.val, nxt.k, nxt.q)
         if human:
             _observe_human(cfg, md, inf, nxt, beta_ep)
-        a2 = _select(cfg, tech, nxt, epsilon, a, rng_agent)
+        a2 = combine.select_action_betas(tech, nxt.q, nxt.h, nxt.betas, epsilon, a,
+                                         cfg.knox_ties, rng_agent, nxt.scratch)
         if learn:
-            td_update(lr, cfg.alpha * (delta + cfg.gamma * _q_prime(tech, nxt, a2)))
+            q_next = combine.td_value(tech, nxt.q[a2], nxt.h[a2], nxt.betas[a2])
+            td_update(lr, cfg.alpha * (delta + cfg.gamma * q_next))
             # Q(s', .) moved with the update: refresh Q(s', a') for the next TD error
             nxt.q[a2] = q_value(lr, rbf.block, rbf.n_state, rbf.bias, a2, nxt.idx, nxt.val,
                                 nxt.k[0])
