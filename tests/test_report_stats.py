@@ -221,3 +221,15 @@ def test_power_notes_only_below_twenty_runs():
     assert notes["n"].tolist() == [4]
     assert notes["mde"].iloc[0] == pytest.approx(stats.min_detectable_effect(4, 4))
     assert claims.power_notes(runs, threshold=4).empty
+
+
+def test_tamer_baseline_is_the_same_hhat():
+    from tamerbench.report.claims import matched_baselines
+
+    conds = pd.DataFrame({
+        "task": ["mc"] * 3, "variant": ["v"] * 3,
+        "condition": ["tamer H1", "tamer H2", "ab H1"],
+        "technique": ["tamer", "tamer", "action_biasing"], "trainer": ["none"] * 3,
+        "hhat_path": ["h1.model", "h2.model", "h1.model"],
+    })
+    assert matched_baselines(conds, conds.iloc[2], "tamer") == ["tamer H1"]

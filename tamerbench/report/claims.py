@@ -37,15 +37,16 @@ def matched_baselines(conds: pd.DataFrame, row: pd.Series, technique: str) -> li
     """Baseline conditions of ``technique`` that ``row`` (a conditions() row) is compared with.
 
     Candidates share the task and variant. For ``tamer``, candidates with the same
-    trainer and ``trainer_*`` parameters are preferred (Ĥ is trained by that trainer);
-    if none has them, all candidates are used.
+    trainer, ``trainer_*`` and ``hhat_*`` parameters are preferred (the TAMER-only policy
+    of the same Ĥ, as in the paper); if none has them, all candidates are used.
     """
     cand = conds[(conds["task"] == row["task"]) & (conds["technique"] == technique)]
     if "variant" in conds:
         cand = cand[cand["variant"] == row["variant"]]
     cand = cand[cand["condition"] != row["condition"]]
     if technique == "tamer":
-        keys = [c for c in ("trainer", *stats.trainer_columns(conds)) if c in conds]
+        keys = [c for c in ("trainer", *stats.trainer_columns(conds), *stats.hhat_columns(conds))
+                if c in conds]
         same = cand[[all(_same(b[k], row[k]) for k in keys) for _, b in cand.iterrows()]]
         cand = same if len(same) else cand
     return list(cand["condition"])

@@ -67,6 +67,11 @@ def trainer_columns(frame: pd.DataFrame) -> list[str]:
     return [c for c in frame.columns if c.startswith("trainer_")]
 
 
+def hhat_columns(frame: pd.DataFrame) -> list[str]:
+    """Columns of ``frame`` that describe the Ĥ model (``hhat_*``, e.g. a fixed model's path)."""
+    return [c for c in frame.columns if c.startswith("hhat_")]
+
+
 def counted_episodes(episodes: pd.DataFrame) -> pd.DataFrame:
     """Rows of the episode frame that belong to the RL run.
 
@@ -90,13 +95,13 @@ def per_run_metrics(episodes: pd.DataFrame,
                     end_window: int | Mapping[str, int] | None = None) -> pd.DataFrame:
     """The run frame: one row per ``run_id`` of the episode frame.
 
-    Columns: the run's descriptors (RUN_COLUMNS and ``trainer_*`` present), ``episodes``,
-    ``end_window`` (k), ``mean_reward`` (mean over counted episodes) and ``end_reward``
-    (mean of the last k counted episodes; k from ``end_window``: an int for every task,
-    or a task -> k mapping over END_WINDOW).
+    Columns: the run's descriptors (RUN_COLUMNS, ``trainer_*`` and ``hhat_*`` present),
+    ``episodes``, ``end_window`` (k), ``mean_reward`` (mean over counted episodes) and
+    ``end_reward`` (mean of the last k counted episodes; k from ``end_window``: an int for
+    every task, or a task -> k mapping over END_WINDOW).
     """
     ep = counted_episodes(episodes).sort_values(["run_id", "episode"])
-    desc = [c for c in (*RUN_COLUMNS, *trainer_columns(ep)) if c in ep.columns]
+    desc = [c for c in (*RUN_COLUMNS, *trainer_columns(ep), *hhat_columns(ep)) if c in ep.columns]
     groups = ep.groupby("run_id", sort=True)
     runs = groups[desc].first()
     runs["episodes"] = groups.size()
