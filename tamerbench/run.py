@@ -223,15 +223,14 @@ def _observe(cfg: LoopConfig, rbf: RBF, lr: Learner, state: np.ndarray, idx: np.
 @njit(cache=True)
 def _observe_human(cfg: LoopConfig, md: Model, inf: Influence, wk: Work, beta_ep: float) -> None:
     """Fill Ĥ and beta of every action at ``wk.state`` (after :func:`_observe`)."""
-    k = wk.k[0]
     if cfg.hhat_kind != hhat.KNN:
-        if cfg.h_shares_q_features:
-            wk.k[1] = k
-            wk.h_idx[:k] = wk.idx[:k]
-            wk.h_val[:k] = wk.val[:k]
+        if cfg.h_shares_q_features:  # same grid as Q: read Q's features, no copy
+            hidx, hval, hk = wk.idx, wk.val, wk.k[0]
         else:
-            wk.k[1] = rbf_active(md.rbf_h, wk.state, wk.h_idx, wk.h_val)
-        hhat.linear_predict(md.rbf_h, md.w_h, cfg.n_actions, wk.h_idx, wk.h_val, wk.k[1], wk.h)
+            hidx, hval = wk.h_idx, wk.h_val
+            hk = rbf_active(md.rbf_h, wk.state, hidx, hval)
+        wk.k[1] = hk
+        hhat.linear_predict(md.rbf_h, md.w_h, cfg.n_actions, hidx, hval, hk, wk.h)
     else:
         hhat.knn_predict(md.knn, wk.state, wk.h)
     if cfg.mode == SEQUENTIAL:
@@ -243,19 +242,23 @@ def _observe_human(cfg: LoopConfig, md: Model, inf: Influence, wk: Work, beta_ep
 @njit(cache=True, inline="always")
 def _eligibility_betas(cfg: LoopConfig, inf: Influence, wk: Work) -> None:
     """Beta per action from the eligibility module (§4.1); one state-only beta for CS."""
-    if cfg.e_shares_q_features:
-        ek = wk.k[0]
-        wk.e_idx[:ek] = wk.idx[:ek]
-        wk.e_val[:ek] = wk.val[:ek]
-    else:
-        ek = rbf_active(inf.rbf_e, wk.state, wk.e_idx, wk.e_val)
+    eidx, evl, ek = _elig_features(cfg, wk)
+    if not cfg.e_shares_q_features:
+        ek = rbf_active(inf.rbf_e, wk.state, eidx, evl)
     wk.k[2] = ek
     if cfg.elig_state_only:
-        wk.betas[:] = combine.elig_beta(inf.elig, wk.e_idx, wk.e_val, ek, cfg.cs, 0)
+        wk.betas[:] = combine.elig_beta(inf.elig, eidx, evl, ek, cfg.cs, 0)
         return
     for a in range(cfg.n_actions):
-        wk.betas[a] = combine.elig_beta(inf.elig, wk.e_idx, wk.e_val, ek, cfg.cs,
-                                        a * inf.rbf_e.block)
+        wk.betas[a] = combine.elig_beta(inf.elig, eidx, evl, ek, cfg.cs, a * inf.rbf_e.block)
+
+
+@njit(cache=True, inline="always")
+def _elig_features(cfg: LoopConfig, wk: Work) -> tuple[np.ndarray, np.ndarray, int]:
+    """The eligibility module's features of ``wk.state``: Q's own when the grids agree."""
+    if cfg.e_shares_q_features:
+        return wk.idx, wk.val, wk.k[0]
+    return wk.e_idx, wk.e_val, wk.k[2]
 
 
 
@@ -316,7 +319,8 @@ def _influence_step(cfg: LoopConfig, inf: Influence, wk: Work, action: int,
     """Eligibility traces grow on training steps and decay on the others (§4.1)."""
     if training:
         off = 0 if cfg.elig_state_only else action * inf.rbf_e.block
-        combine.elig_train(inf.elig, wk.e_idx, wk.e_val, wk.k[2], cfg.elig_a, off)
+        eidx, evl, ek = _elig_features(cfg, wk)
+        combine.elig_train(inf.elig, eidx, evl, ek, cfg.elig_a, off)
     else:
         combine.elig_decay(inf.elig, cfg.elig_step_decay)
 
