@@ -280,12 +280,11 @@ def _learn_ready(cfg: LoopConfig, md: Model, fb: Feedback, t_now: float, flush: 
             return
         if status != SAMPLE:
             continue
-        if cfg.hhat_kind == hhat.KNN:
-            hhat.knn_add(md.knn, action, fb.sample_state, label)
-        elif cfg.hhat_kind == hhat.LINEAR:
+        k = 0
+        if cfg.hhat_kind == hhat.LINEAR:
             k = rbf_active(md.rbf_h, fb.sample_state, fb.s_idx, fb.s_val)
-            hhat.linear_update(md.rbf_h, md.w_h, action, fb.s_idx, fb.s_val, k, label,
-                               cfg.hhat_lr)
+        hhat.update(cfg.hhat_kind, md.rbf_h, md.w_h, md.knn, action, fb.sample_state,
+                    fb.s_idx, fb.s_val, k, label, cfg.hhat_lr)
 
 
 @njit(cache=True)

@@ -12,6 +12,7 @@ Fields left as ``None`` mean "the task's default" and are filled in by
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import json
 from dataclasses import dataclass, field, replace
@@ -307,6 +308,16 @@ class RunSpec:
 
 def _file_digest(path: str) -> str:
     """``sha256:<hex>`` of a file's bytes, or the path itself if it cannot be read."""
+    try:
+        st = Path(path).stat()
+    except OSError:
+        return path
+    return _digest_of(path, st.st_mtime_ns, st.st_size)
+
+
+@functools.lru_cache(maxsize=64)
+def _digest_of(path: str, mtime_ns: int, size: int) -> str:
+    """Digest of one version of a file (keyed by mtime and size: read once per version)."""
     try:
         return "sha256:" + hashlib.sha256(Path(path).read_bytes()).hexdigest()
     except OSError:
