@@ -25,8 +25,8 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
 
+from tamerbench._jit import kernel, runtime
 from tamerbench.sarsa import argmax_ties, egreedy
 from tamerbench.spec import TECHNIQUES
 
@@ -51,7 +51,7 @@ assert set(TECHNIQUE_CODES) == set(TECHNIQUES)
 # --------------------------------------------------------------------------- techniques
 
 
-@njit(cache=True)
+@kernel
 def _control_sharing(q: np.ndarray, h: np.ndarray, beta: float, epsilon: float,
                      prev_action: int, knox_ties: bool, rng: np.random.Generator) -> int:
     """Take argmax H with probability min(beta, 1), else epsilon-greedy on Q (§3.1).
@@ -66,7 +66,7 @@ def _control_sharing(q: np.ndarray, h: np.ndarray, beta: float, epsilon: float,
     return egreedy(q, epsilon, prev_action, knox_ties, rng)
 
 
-@njit(cache=True)
+@runtime  # allocates the beta array
 def select_action(tech: int, q: np.ndarray, h: np.ndarray, beta: float, epsilon: float,
                   prev_action: int, knox_ties: bool, rng: np.random.Generator,
                   scratch: np.ndarray) -> int:
@@ -83,7 +83,7 @@ def select_action(tech: int, q: np.ndarray, h: np.ndarray, beta: float, epsilon:
                                scratch)
 
 
-@njit(cache=True)
+@kernel
 def select_action_betas(tech: int, q: np.ndarray, h: np.ndarray, betas: np.ndarray,
                         epsilon: float, prev_action: int, knox_ties: bool,
                         rng: np.random.Generator, scratch: np.ndarray) -> int:
@@ -105,7 +105,7 @@ def select_action_betas(tech: int, q: np.ndarray, h: np.ndarray, betas: np.ndarr
     return egreedy(q, epsilon, prev_action, knox_ties, rng)
 
 
-@njit(cache=True)
+@kernel
 def shaped_reward(tech: int, r: float, beta: float, h_sa: float) -> float:
     """Reward the learner sees: r + beta * H(s_prev, a_prev) under reward shaping, else r."""
     if tech == REWARD_SHAPING:
@@ -113,7 +113,7 @@ def shaped_reward(tech: int, r: float, beta: float, h_sa: float) -> float:
     return r
 
 
-@njit(cache=True)
+@kernel
 def td_value(tech: int, q_sa: float, h_sa: float, beta: float) -> float:
     """Q'(s, a) in the TD error: Q + beta * H under Q augmentation, Q otherwise (§3.1)."""
     if tech == Q_AUGMENTATION:
@@ -121,7 +121,7 @@ def td_value(tech: int, q_sa: float, h_sa: float, beta: float) -> float:
     return q_sa
 
 
-@njit(cache=True)
+@kernel
 def sequential_beta(tech: int, beta0: float, decay: float, episode: int) -> float:
     """Sequential beta: beta0 * decay**episode, except constant beta0 for Q augmentation.
 
@@ -158,7 +158,7 @@ def make_eligibility(n_features: int) -> Eligibility:
     return Eligibility(np.zeros(n_features), np.ones(1))
 
 
-@njit(cache=True)
+@kernel
 def elig_beta(el: Eligibility, idx: np.ndarray, val: np.ndarray, k: int, cs: float,
               offset: int = 0) -> float:
     """Return beta = c_s * (e . f_n) / ||f_n||_1 over the active features ``offset + idx[:k]``.
@@ -182,7 +182,7 @@ def elig_beta(el: Eligibility, idx: np.ndarray, val: np.ndarray, k: int, cs: flo
     return cs * min(1.0, max(0.0, num / den))
 
 
-@njit(cache=True)
+@kernel
 def elig_train(el: Eligibility, idx: np.ndarray, val: np.ndarray, k: int, a: float,
                offset: int = 0) -> None:
     """Trained step: e_i <- min(1, e_i + a * f_n,i) on the active features (f_n as above)."""
@@ -193,7 +193,7 @@ def elig_train(el: Eligibility, idx: np.ndarray, val: np.ndarray, k: int, a: flo
         el.raw[i] = e / s
 
 
-@njit(cache=True)
+@kernel
 def elig_decay(el: Eligibility, factor: float) -> None:
     """Decay e <- factor * e (untrained steps: step decay; episode end: episode decay), O(1)."""
     if factor == 1.0:
@@ -210,7 +210,7 @@ def elig_decay(el: Eligibility, factor: float) -> None:
         el.scale[0] = 1.0
 
 
-@njit(cache=True)
+@kernel
 def elig_values(el: Eligibility, out: np.ndarray) -> None:
     """Write the dense trace vector e into ``out`` (diagnostics and tests)."""
     s = el.scale[0]

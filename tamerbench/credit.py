@@ -34,8 +34,8 @@ import math
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
 
+from tamerbench._jit import kernel
 from tamerbench.spec import CreditParams
 
 UNIFORM = 0
@@ -116,7 +116,7 @@ class CreditBuffer(NamedTuple):
 # --------------------------------------------------------------------------- densities
 
 
-@njit(cache=True)
+@kernel
 def uniform_cdf(x: float, lo: float, hi: float) -> float:
     """CDF of the uniform delay density on ``[lo, hi]`` (a point mass at ``lo`` if equal)."""
     if x < lo:
@@ -126,7 +126,7 @@ def uniform_cdf(x: float, lo: float, hi: float) -> float:
     return (x - lo) / (hi - lo)
 
 
-@njit(cache=True)
+@kernel
 def _gamma_series(a: float, x: float) -> float:
     """Regularised lower incomplete gamma P(a, x) by its power series (x < a + 1)."""
     term = 1.0 / a
@@ -141,7 +141,7 @@ def _gamma_series(a: float, x: float) -> float:
     return total * math.exp(-x + a * math.log(x) - math.lgamma(a))
 
 
-@njit(cache=True)
+@kernel
 def _gamma_cfrac(a: float, x: float) -> float:
     """Regularised upper incomplete gamma Q(a, x) by Lentz's continued fraction (x >= a + 1)."""
     b = x + 1.0 - a
@@ -165,7 +165,7 @@ def _gamma_cfrac(a: float, x: float) -> float:
     return math.exp(-x + a * math.log(x) - math.lgamma(a)) * h
 
 
-@njit(cache=True)
+@kernel
 def gamma_cdf(x: float, shape: float, scale: float) -> float:
     """CDF of the gamma(shape, scale) density: P(shape, x / scale), series or continued fraction."""
     if x <= 0.0:
@@ -176,7 +176,7 @@ def gamma_cdf(x: float, shape: float, scale: float) -> float:
     return max(0.0, 1.0 - _gamma_cfrac(shape, z))
 
 
-@njit(cache=True)
+@kernel
 def delay_cdf(model: CreditModel, x: float) -> float:
     """CDF ``F(x)`` of the assumed delay density.
 
@@ -190,7 +190,7 @@ def delay_cdf(model: CreditModel, x: float) -> float:
     return min(1.0, gamma_cdf(x, model.p1, model.p2) / model.norm)
 
 
-@njit(cache=True)
+@kernel
 def gamma_quantile(p: float, shape: float, scale: float) -> float:
     """Delay ``x`` with ``gamma_cdf(x) = p`` (bisection to relative precision 1e-13)."""
     hi = shape * scale + scale
@@ -247,7 +247,7 @@ def credit_model(density: int, p1: float, p2: float, step_seconds: float = 0.2,
                        bool(extrapolate), md, norm)
 
 
-@njit(cache=True)
+@kernel
 def step_credit(model: CreditModel, t: float, t_start: float) -> float:
     """Credit ``F(t - t_start) - F(t - t_start - step_seconds)`` of a reward at ``t``."""
     dt = t - t_start
@@ -271,7 +271,7 @@ def make_credit_buffer(model: CreditModel, state_dim: int, margin: int = 4) -> C
                         np.zeros(1, np.int64))
 
 
-@njit(cache=True)
+@kernel
 def credit_push_step(buf: CreditBuffer, state: np.ndarray, action: int, t_start: float,
                      trainable: bool) -> int:
     """Record a new step starting at ``t_start``; returns its global index.
@@ -282,7 +282,8 @@ def credit_push_step(buf: CreditBuffer, state: np.ndarray, action: int, t_start:
     if buf.count[0] >= cap:
         raise ValueError("credit buffer full: pop ready steps before pushing")
     slot = (buf.head[0] + buf.count[0]) % cap
-    buf.state[slot, :] = state
+    for d in range(state.shape[0]):
+        buf.state[slot, d] = state[d]
     buf.action[slot] = action
     buf.t_start[slot] = t_start
     buf.trainable[slot] = trainable
@@ -295,7 +296,7 @@ def credit_push_step(buf: CreditBuffer, state: np.ndarray, action: int, t_start:
     return index
 
 
-@njit(cache=True)
+@kernel
 def credit_apply_event(buf: CreditBuffer, model: CreditModel, t: float, h: float) -> float:
     """Credit a reward ``h`` at time ``t`` to every pending trainable step.
 
@@ -316,7 +317,7 @@ def credit_apply_event(buf: CreditBuffer, model: CreditModel, t: float, h: float
     return total
 
 
-@njit(cache=True)
+@kernel
 def _finalise(buf: CreditBuffer, model: CreditModel,
               out_state: np.ndarray) -> tuple[int, int, float, float, int]:
     """Remove the oldest pending step and return (status, action, label, credit, index)."""
@@ -332,11 +333,12 @@ def _finalise(buf: CreditBuffer, model: CreditModel,
     label = buf.num[slot]
     if model.extrapolate and credit > 0.5:
         label /= credit
-    out_state[:] = buf.state[slot, :]
+    for d in range(out_state.shape[0]):
+        out_state[d] = buf.state[slot, d]
     return SAMPLE, action, label, credit, index
 
 
-@njit(cache=True)
+@kernel
 def credit_pop_ready(buf: CreditBuffer, model: CreditModel, t_now: float,
                      out_state: np.ndarray) -> tuple[int, int, float, float, int]:
     """Finalise the oldest step if ``t_now - t_start > max_delay + step_seconds``.
@@ -353,7 +355,7 @@ def credit_pop_ready(buf: CreditBuffer, model: CreditModel, t_now: float,
     return _finalise(buf, model, out_state)
 
 
-@njit(cache=True)
+@kernel
 def credit_flush(buf: CreditBuffer, model: CreditModel,
                  out_state: np.ndarray) -> tuple[int, int, float, float, int]:
     """Finalise the oldest pending step regardless of time (run end); same returns as pop."""
@@ -362,7 +364,7 @@ def credit_flush(buf: CreditBuffer, model: CreditModel,
     return _finalise(buf, model, out_state)
 
 
-@njit(cache=True)
+@kernel
 def credit_received(buf: CreditBuffer, index: int) -> float:
     """Credit received so far by the pending step with global ``index``, or -1 if not pending."""
     cap = buf.t_start.shape[0]
@@ -373,7 +375,7 @@ def credit_received(buf: CreditBuffer, index: int) -> float:
     return -1.0
 
 
-@njit(cache=True)
+@kernel
 def credit_clear(buf: CreditBuffer) -> None:
     """Drop every pending step without producing samples (keeps the index counter)."""
     buf.head[0] = 0

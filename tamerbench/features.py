@@ -22,7 +22,8 @@ import math
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
+
+from tamerbench._jit import kernel
 
 
 class RBF(NamedTuple):
@@ -95,7 +96,7 @@ def make_rbf(
                np.zeros(max_active))
 
 
-@njit(cache=True)
+@kernel
 def _dim_window(rbf: RBF, i: int, x: float) -> tuple[int, int, int]:
     """Fill ``scratch_vals[i]`` with dimension ``i``'s Gaussians near state value ``x``.
 
@@ -119,7 +120,7 @@ def _dim_window(rbf: RBF, i: int, x: float) -> tuple[int, int, int]:
     return a, b - a, centre - a
 
 
-@njit(cache=True)
+@kernel
 def rbf_active(rbf: RBF, state: np.ndarray, idx: np.ndarray, val: np.ndarray) -> int:
     """Write the active state features' indices and values into ``idx``/``val``.
 
@@ -146,7 +147,7 @@ def rbf_active(rbf: RBF, state: np.ndarray, idx: np.ndarray, val: np.ndarray) ->
     return count
 
 
-@njit(cache=True)
+@kernel
 def _expand(rbf, g, a, size, peak, src_idx, src_val, count, dst_idx, dst_val) -> int:
     """Multiply each partial product by this dimension's values that keep it >= cutoff."""
     out = 0
@@ -170,7 +171,7 @@ def _expand(rbf, g, a, size, peak, src_idx, src_val, count, dst_idx, dst_val) ->
     return out
 
 
-@njit(cache=True)
+@kernel
 def sa_value(rbf: RBF, w: np.ndarray, action: int, idx: np.ndarray, val: np.ndarray,
              k: int) -> float:
     """Linear value of (state, action): action block of ``w`` dot the sparse features + bias."""
@@ -181,7 +182,7 @@ def sa_value(rbf: RBF, w: np.ndarray, action: int, idx: np.ndarray, val: np.ndar
     return total
 
 
-@njit(cache=True)
+@kernel
 def sa_values(rbf: RBF, w: np.ndarray, n_actions: int, idx: np.ndarray, val: np.ndarray,
               k: int, out: np.ndarray) -> None:
     """Write the linear value of every action at the featurised state into ``out``."""

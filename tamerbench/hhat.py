@@ -16,7 +16,7 @@ selected by an integer code so that compiled code can branch on them:
   ``../shared/data/knox-mc-hhat/`` (:func:`load_weights`). It is predicted like ``LINEAR``
   and never updated.
 
-Everything used by the episode loop is an ``@njit`` function over arrays and NamedTuples,
+Everything used by the episode loop is a compiled function over arrays and NamedTuples,
 so the same source also runs as plain Python under ``NUMBA_DISABLE_JIT=1``.
 """
 
@@ -28,8 +28,8 @@ from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
 
+from tamerbench._jit import kernel, runtime
 from tamerbench.features import RBF, sa_value, sa_values
 
 NONE = 0
@@ -46,7 +46,7 @@ def make_linear(rbf: RBF, n_actions: int, init_weight: float = 0.0) -> np.ndarra
     return np.full(n_actions * rbf.block, float(init_weight))
 
 
-@njit(cache=True)
+@kernel
 def linear_predict(rbf: RBF, w: np.ndarray, n_actions: int, idx: np.ndarray, val: np.ndarray,
                    k: int, out: np.ndarray) -> None:
     """Write H-hat(s, a) = w[a-block] . phi(s) (bias included) for every action into ``out``.
@@ -56,7 +56,7 @@ def linear_predict(rbf: RBF, w: np.ndarray, n_actions: int, idx: np.ndarray, val
     sa_values(rbf, w, n_actions, idx, val, k, out)
 
 
-@njit(cache=True)
+@kernel
 def linear_update(rbf: RBF, w: np.ndarray, action: int, idx: np.ndarray, val: np.ndarray,
                   k: int, label: float, lr: float) -> float:
     """One gradient step on squared error: ``w += lr * (label - H-hat(s, a)) * phi(s, a)``.
@@ -119,7 +119,7 @@ def _one_line(exc: Exception) -> str:
 
 
 class KnnModel(NamedTuple):
-    """Per-action k-NN samples with an exact accelerated search (plain arrays, njit-usable).
+    """Per-action k-NN samples with an exact accelerated search (plain arrays).
 
     Samples of action ``a`` are ``points[a, :count[a]]`` (state normalised to [0, 1] by
     ``low, high``, not clipped) with ``labels[a, :count[a]]``, in insertion order. Capacity
@@ -202,7 +202,7 @@ def make_knn(n_actions: int, low: np.ndarray, high: np.ndarray, capacity: int,
                     np.zeros(dim))
 
 
-@njit(cache=True)
+@kernel
 def knn_k(n: int) -> int:
     """Neighbours used with ``n`` samples: max(1, floor(sqrt(n))) (REFERENCE.md)."""
     k = int(math.sqrt(n))
@@ -213,7 +213,7 @@ def knn_k(n: int) -> int:
     return max(1, k)
 
 
-@njit(cache=True)
+@kernel
 def knn_add(m: KnnModel, action: int, state: np.ndarray, label: float) -> None:
     """Add the sample (state, label) to ``action``'s set; rebuild its tree when due."""
     n = m.count[action]
@@ -227,7 +227,7 @@ def knn_add(m: KnnModel, action: int, state: np.ndarray, label: float) -> None:
         _rebuild(m, action)
 
 
-@njit(cache=True)
+@runtime  # sorting needs numba's runtime
 def knn_predict(m: KnnModel, state: np.ndarray, out: np.ndarray) -> None:
     """Write every action's H-hat: the mean label of its k nearest samples (0.0 if none).
 
@@ -247,7 +247,7 @@ def knn_predict(m: KnnModel, state: np.ndarray, out: np.ndarray) -> None:
         out[a] = total / size
 
 
-@njit(cache=True)
+@runtime  # sorting needs numba's runtime
 def knn_neighbours(m: KnnModel, action: int, state: np.ndarray, out: np.ndarray) -> int:
     """Write the insertion indices of ``action``'s k nearest samples, ascending; return k."""
     _normalise(m, state)
@@ -257,14 +257,14 @@ def knn_neighbours(m: KnnModel, action: int, state: np.ndarray, out: np.ndarray)
     return size
 
 
-@njit(cache=True)
+@kernel
 def _normalise(m: KnnModel, state: np.ndarray) -> None:
     """Store ``state`` mapped from [low, high] to [0, 1] in ``m.query``."""
     for d in range(state.shape[0]):
         m.query[d] = (state[d] - m.low[d]) / (m.high[d] - m.low[d])
 
 
-@njit(cache=True)
+@kernel
 def _dist2(p: np.ndarray, q: np.ndarray) -> float:
     """Squared Euclidean distance, summed in dimension order."""
     total = 0.0
@@ -274,7 +274,7 @@ def _dist2(p: np.ndarray, q: np.ndarray) -> float:
     return total
 
 
-@njit(cache=True)
+@kernel
 def _search(m: KnnModel, a: int) -> int:
     """Fill the heap with action ``a``'s k nearest samples to ``m.query``; return their number."""
     n = m.count[a]
@@ -289,7 +289,7 @@ def _search(m: KnnModel, a: int) -> int:
     return size
 
 
-@njit(cache=True)
+@kernel
 def _tree_search(pts: np.ndarray, order: np.ndarray, split_dim: np.ndarray,
                  split_val: np.ndarray, box_lo: np.ndarray, box_hi: np.ndarray, n_tree: int,
                  leaf_size: int, q: np.ndarray, hd: np.ndarray, hi_: np.ndarray,
@@ -320,7 +320,7 @@ def _tree_search(pts: np.ndarray, order: np.ndarray, split_dim: np.ndarray,
     return size
 
 
-@njit(cache=True)
+@kernel
 def _scan_tail(pts: np.ndarray, lo: int, hi: int, q: np.ndarray, hd: np.ndarray,
                hi_: np.ndarray, size: int, k: int) -> int:
     """Offer the samples ``lo..hi-1`` to the heap; return its size.
@@ -335,7 +335,7 @@ def _scan_tail(pts: np.ndarray, lo: int, hi: int, q: np.ndarray, hd: np.ndarray,
     return size
 
 
-@njit(cache=True)
+@kernel
 def _scan_leaf(pts: np.ndarray, order: np.ndarray, lo: int, hi: int, q: np.ndarray,
                hd: np.ndarray, hi_: np.ndarray, size: int, k: int) -> int:
     """Offer the samples ``order[lo:hi]`` to the heap; return its size."""
@@ -347,7 +347,7 @@ def _scan_leaf(pts: np.ndarray, order: np.ndarray, lo: int, hi: int, q: np.ndarr
     return size
 
 
-@njit(cache=True)
+@kernel
 def _box_bound(lo: np.ndarray, hi: np.ndarray, q: np.ndarray) -> float:
     """Squared distance from ``q`` to the box [lo, hi]; never above that of a sample in it.
 
@@ -361,13 +361,13 @@ def _box_bound(lo: np.ndarray, hi: np.ndarray, q: np.ndarray) -> float:
     return total
 
 
-@njit(cache=True)
+@kernel
 def _before(d1: float, i1: int, d2: float, i2: int) -> bool:
     """Whether (d1, i1) is nearer than (d2, i2); equal distances favour the earlier sample."""
     return d1 < d2 or (d1 == d2 and i1 < i2)
 
 
-@njit(cache=True)
+@kernel
 def _offer(hd: np.ndarray, hi: np.ndarray, size: int, k: int, d2: float, i: int) -> int:
     """Offer sample ``i`` at squared distance ``d2`` to the k-best max-heap; return its size."""
     if size < k:
@@ -393,7 +393,7 @@ def _offer(hd: np.ndarray, hi: np.ndarray, size: int, k: int, d2: float, i: int)
     return size
 
 
-@njit(cache=True)
+@kernel
 def _rebuild(m: KnnModel, a: int) -> None:
     """Index all of action ``a``'s samples in a fresh KD-tree."""
     n = m.count[a]
@@ -404,7 +404,7 @@ def _rebuild(m: KnnModel, a: int) -> None:
     m.n_tree[a] = n
 
 
-@njit(cache=True)
+@kernel
 def _build(pts: np.ndarray, order: np.ndarray, split_dim: np.ndarray, split_val: np.ndarray,
            box_lo: np.ndarray, box_hi: np.ndarray, n: int, leaf_size: int,
            stack: np.ndarray) -> None:
@@ -422,7 +422,7 @@ def _build(pts: np.ndarray, order: np.ndarray, split_dim: np.ndarray, split_val:
         _fill_box(pts, order, lo, hi, box_lo[node], box_hi[node])
         if hi - lo <= leaf_size:
             continue
-        d = np.argmax(box_hi[node] - box_lo[node])
+        d = _widest(box_lo[node], box_hi[node])
         mid = (lo + hi) // 2
         _select(pts, order, lo, hi, mid, d)
         split_dim[node], split_val[node] = d, pts[order[mid], d]
@@ -431,7 +431,17 @@ def _build(pts: np.ndarray, order: np.ndarray, split_dim: np.ndarray, split_val:
         top += 2
 
 
-@njit(cache=True)
+@kernel
+def _widest(box_lo: np.ndarray, box_hi: np.ndarray) -> int:
+    """The first dimension of largest extent (``argmax(box_hi - box_lo)``)."""
+    best = 0
+    for d in range(1, box_lo.shape[0]):
+        if box_hi[d] - box_lo[d] > box_hi[best] - box_lo[best]:
+            best = d
+    return best
+
+
+@kernel
 def _fill_box(pts: np.ndarray, order: np.ndarray, lo: int, hi: int, box_lo: np.ndarray,
               box_hi: np.ndarray) -> None:
     """Write the bounding box of the samples ``order[lo:hi]`` into ``box_lo, box_hi``."""
@@ -443,7 +453,7 @@ def _fill_box(pts: np.ndarray, order: np.ndarray, lo: int, hi: int, box_lo: np.n
         box_lo[d], box_hi[d] = vmin, vmax
 
 
-@njit(cache=True)
+@kernel
 def _select(pts: np.ndarray, order: np.ndarray, lo: int, hi: int, kth: int, d: int) -> None:
     """Reorder ``order[lo:hi]`` so that keys before ``kth`` are <= its key and keys after >=.
 
@@ -477,7 +487,7 @@ def _select(pts: np.ndarray, order: np.ndarray, lo: int, hi: int, kth: int, d: i
 # ----------------------------------------------------------------------------- dispatch
 
 
-@njit(cache=True)
+@kernel
 def predict(kind: int, rbf: RBF, w: np.ndarray, knn: KnnModel, n_actions: int,
             state: np.ndarray, idx: np.ndarray, val: np.ndarray, k: int,
             out: np.ndarray) -> None:
@@ -494,7 +504,7 @@ def predict(kind: int, rbf: RBF, w: np.ndarray, knn: KnnModel, n_actions: int,
         out[:n_actions] = 0.0
 
 
-@njit(cache=True)
+@kernel
 def update(kind: int, rbf: RBF, w: np.ndarray, knn: KnnModel, action: int,
            state: np.ndarray, idx: np.ndarray, val: np.ndarray, k: int, label: float,
            lr: float) -> None:

@@ -25,6 +25,7 @@ policy's measured episode statistics (:func:`evaluate_greedy`), which
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import os
 import tempfile
@@ -35,6 +36,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from numba import njit
 
+from tamerbench._jit import kernel
 from tamerbench.errors import UserError
 from tamerbench.spec import TASKS, VARIANT_DEFAULTS, VARIANTS
 from tamerbench.tasks import TASK_CODES, VARIANT_CODES, env_reset, env_step, task_info
@@ -94,7 +96,7 @@ _QUADRATURE_NODES = 3
 # --------------------------------------------------------------------------- interpolation
 
 
-@njit(cache=True)
+@kernel
 def oracle_q(oracle: Oracle, state: np.ndarray, out: np.ndarray) -> None:
     """Write every action's interpolated Q at ``state`` into ``out`` (length n_actions).
 
@@ -126,7 +128,7 @@ def oracle_q(oracle: Oracle, state: np.ndarray, out: np.ndarray) -> None:
                 out[a] += weight * q[flat, a]
 
 
-@njit(cache=True)
+@kernel
 def oracle_greedy(oracle: Oracle, state: np.ndarray, out: np.ndarray) -> int:
     """The greedy action at ``state`` (lowest index on ties); ``out`` receives all Q values."""
     oracle_q(oracle, state, out)
@@ -140,7 +142,7 @@ def oracle_greedy(oracle: Oracle, state: np.ndarray, out: np.ndarray) -> int:
 # --------------------------------------------------------------------------- grid helpers
 
 
-@njit(cache=True)
+@njit(cache=True)  # allocates; called from Python
 def _strides(shape: np.ndarray) -> np.ndarray:
     """C-order strides (in rows) of a grid of ``shape``."""
     dim = shape.shape[0]
@@ -150,7 +152,7 @@ def _strides(shape: np.ndarray) -> np.ndarray:
     return strides
 
 
-@njit(cache=True)
+@kernel
 def _grid_point(
     low: np.ndarray, high: np.ndarray, shape: np.ndarray, flat: int, point: np.ndarray
 ) -> None:
@@ -162,7 +164,7 @@ def _grid_point(
         point[d] = low[d] + i * (high[d] - low[d]) / (shape[d] - 1)
 
 
-@njit(cache=True)
+@kernel
 def _locate(
     low: np.ndarray, high: np.ndarray, shape: np.ndarray, strides: np.ndarray,
     state: np.ndarray, frac: np.ndarray,
@@ -193,7 +195,7 @@ class _Transitions(NamedTuple):
     const: np.ndarray
 
 
-@njit(cache=True)
+@njit(cache=True)  # allocates; called from Python
 def _mc_transitions(
     low: np.ndarray, high: np.ndarray, shape: np.ndarray, gym: bool
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -223,7 +225,7 @@ def _mc_transitions(
     return base, frac, prob, const
 
 
-@njit(cache=True)
+@njit(cache=True)  # allocates; called from Python
 def _cp_transitions(
     low: np.ndarray, high: np.ndarray, shape: np.ndarray, gym: bool, noise: float,
     nodes: np.ndarray, weights: np.ndarray,
@@ -267,7 +269,7 @@ def _cp_transitions(
 # --------------------------------------------------------------------------- value iteration
 
 
-@njit(cache=True)
+@njit(cache=True)  # allocates; called from Python
 def _backup(
     tr: _Transitions, strides: np.ndarray, gamma: float, v: np.ndarray, n: int, a: int
 ) -> float:
@@ -295,7 +297,7 @@ def _backup(
     return acc
 
 
-@njit(cache=True)
+@njit(cache=True)  # allocates; called from Python
 def _sweep(
     tr: _Transitions, strides: np.ndarray, gamma: float, v: np.ndarray, q: np.ndarray,
     in_place: bool,
@@ -339,7 +341,7 @@ def _value_iteration(
 # --------------------------------------------------------------------------- evaluation
 
 
-@njit(cache=True)
+@njit(cache=True)  # allocates; called from Python
 def _greedy_rollouts(
     task: int, variant: int, oracle: Oracle, n_episodes: int, max_steps: int,
     rng: np.random.Generator,
@@ -517,15 +519,27 @@ def load_oracle(
     """
     _check_names(task, variant)
     stem = _stem(task, variant, directory)
-    with np.load(stem.with_suffix(".npz")) as data:
-        oracle = Oracle(
+    npz = stem.with_suffix(".npz")
+    st = npz.stat()
+    oracle = _read_npz(str(npz.resolve()), st.st_mtime_ns, st.st_size)
+    meta = json.loads(stem.with_suffix(".json").read_text())
+    return oracle, meta
+
+
+@functools.lru_cache(maxsize=8)
+def _read_npz(path: str, mtime_ns: int, size: int) -> Oracle:
+    """The arrays of an oracle file, read once per process and file version.
+
+    Decompressing a 3 MB table took longer than a short run; the arrays are shared by
+    every run of the process and are never written to.
+    """
+    with np.load(path) as data:
+        return Oracle(
             np.ascontiguousarray(data["low"], dtype=np.float64),
             np.ascontiguousarray(data["high"], dtype=np.float64),
             np.ascontiguousarray(data["shape"], dtype=np.int64),
             np.ascontiguousarray(data["q"], dtype=np.float64),
         )
-    meta = json.loads(stem.with_suffix(".json").read_text())
-    return oracle, meta
 
 
 _README_HEAD = """# Oracle Q-functions

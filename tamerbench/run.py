@@ -29,9 +29,9 @@ from dataclasses import replace
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
 
 from tamerbench import combine, hhat
+from tamerbench._jit import kernel, runtime
 from tamerbench.credit import (
     NOT_READY,
     SAMPLE,
@@ -211,7 +211,7 @@ class Human(NamedTuple):
 # ----------------------------------------------------------------------------- per state
 
 
-@njit(cache=True)
+@kernel
 def _observe(cfg: LoopConfig, rbf: RBF, lr: Learner, state: np.ndarray, idx: np.ndarray,
              val: np.ndarray, ks: np.ndarray, q: np.ndarray) -> None:
     """Featurise ``state`` and fill Q of every action (arrays of a :class:`Work`)."""
@@ -220,7 +220,7 @@ def _observe(cfg: LoopConfig, rbf: RBF, lr: Learner, state: np.ndarray, idx: np.
     q_values(lr, rbf.block, rbf.n_state, rbf.bias, cfg.n_actions, idx, val, k, q)
 
 
-@njit(cache=True)
+@kernel
 def _observe_human(cfg: LoopConfig, md: Model, inf: Influence, wk: Work, beta_ep: float) -> None:
     """Fill Ĥ and beta of every action at ``wk.state`` (after :func:`_observe`)."""
     if cfg.hhat_kind != hhat.KNN:
@@ -239,7 +239,7 @@ def _observe_human(cfg: LoopConfig, md: Model, inf: Influence, wk: Work, beta_ep
         _eligibility_betas(cfg, inf, wk)
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def _eligibility_betas(cfg: LoopConfig, inf: Influence, wk: Work) -> None:
     """Beta per action from the eligibility module (§4.1); one state-only beta for CS."""
     eidx, evl, ek = _elig_features(cfg, wk)
@@ -253,7 +253,7 @@ def _eligibility_betas(cfg: LoopConfig, inf: Influence, wk: Work) -> None:
         wk.betas[a] = combine.elig_beta(inf.elig, eidx, evl, ek, cfg.cs, a * inf.rbf_e.block)
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def _elig_features(cfg: LoopConfig, wk: Work) -> tuple[np.ndarray, np.ndarray, int]:
     """The eligibility module's features of ``wk.state``: Q's own when the grids agree."""
     if cfg.e_shares_q_features:
@@ -267,7 +267,7 @@ def _elig_features(cfg: LoopConfig, wk: Work) -> tuple[np.ndarray, np.ndarray, i
 # ----------------------------------------------------------------------------- the human
 
 
-@njit(cache=True)
+@kernel
 def _learn_ready(cfg: LoopConfig, md: Model, fb: Feedback, t_now: float, flush: bool) -> None:
     """Finalise steps that can receive no more credit and learn their samples (fn. 5)."""
     while True:
@@ -287,7 +287,7 @@ def _learn_ready(cfg: LoopConfig, md: Model, fb: Feedback, t_now: float, flush: 
                     fb.s_idx, fb.s_val, k, label, cfg.hhat_lr)
 
 
-@njit(cache=True)
+@kernel
 def _human_before(cfg: LoopConfig, md: Model, fb: Feedback, wk: Work, action: int,
                   training: bool) -> None:
     """At the start of a step: deliver due rewards, learn ready samples, log this step."""
@@ -304,7 +304,7 @@ def _human_before(cfg: LoopConfig, md: Model, fb: Feedback, wk: Work, action: in
     credit_push_step(fb.buf, wk.state, action, t_now, training)
 
 
-@njit(cache=True)
+@kernel
 def _trainer_step(fb: Feedback, wk: Work, action: int, next_state: np.ndarray,
                   rng: np.random.Generator, episode: int, step: int) -> int:
     """After the env step of a training step: the trainer judges it (events queued)."""
@@ -312,7 +312,7 @@ def _trainer_step(fb: Feedback, wk: Work, action: int, next_state: np.ndarray,
                         wk.state, action, next_state, rng, fb.queue)
 
 
-@njit(cache=True)
+@kernel
 def _influence_step(cfg: LoopConfig, inf: Influence, wk: Work, action: int,
                     training: bool) -> None:
     """Eligibility traces grow on training steps and decay on the others (§4.1)."""
@@ -327,7 +327,7 @@ def _influence_step(cfg: LoopConfig, inf: Influence, wk: Work, action: int,
 # ----------------------------------------------------------------------------- one episode
 
 
-@njit(cache=True)
+@kernel
 def _mark(cfg: LoopConfig, rbf: RBF, lr: Learner, action: int, idx: np.ndarray,
           val: np.ndarray, k: int) -> None:
     raise_traces(lr, rbf.block, rbf.n_state, rbf.bias, action, idx, val, k, cfg.trace_mode)
@@ -335,7 +335,7 @@ def _mark(cfg: LoopConfig, rbf: RBF, lr: Learner, action: int, idx: np.ndarray,
         zero_other_traces(lr, rbf.block, rbf.n_state, cfg.n_actions, action, idx, k)
 
 
-@njit(cache=True)
+@kernel
 def _agree(cfg: LoopConfig, q: np.ndarray, h: np.ndarray) -> int:
     """1 if argmax Ĥ equals argmax Q at this state (first index on ties), else 0."""
     bh, bq = 0, 0
@@ -347,7 +347,7 @@ def _agree(cfg: LoopConfig, q: np.ndarray, h: np.ndarray) -> int:
     return int(bh == bq)
 
 
-@njit(cache=True)
+@kernel
 def _episode(cfg: LoopConfig, tech: int, rbf: RBF, lr: Learner, md: Model, fb: Feedback,
              inf: Influence, cur: Work, nxt: Work, epsilon: float, beta_ep: float,
              training: bool,
@@ -377,7 +377,8 @@ def _episode(cfg: LoopConfig, tech: int, rbf: RBF, lr: Learner, md: Model, fb: F
         # outside training only pending steps and queued rewards need the credit machinery
         if trainer and (training or fb.buf.count[0] > 0 or fb.queue.count[0] > 0):
             _human_before(cfg, md, fb, cur, a, training)
-        nxt.state[:] = cur.state
+        for d in range(cur.state.shape[0]):
+            nxt.state[d] = cur.state[d]
         r, terminated = env_step(cfg.task, cfg.variant, nxt.state, a, rng_env)
         if trainer:
             if training:
@@ -418,7 +419,7 @@ def _episode(cfg: LoopConfig, tech: int, rbf: RBF, lr: Learner, md: Model, fb: F
 # ----------------------------------------------------------------------------- the run
 
 
-@njit(cache=True)
+@kernel
 def _train_phase(cfg: LoopConfig, rbf: RBF, lr: Learner, hu: Human, cur: Work, nxt: Work,
                  rng_train: np.random.Generator, rng_trainer: np.random.Generator) -> None:
     """Sequential phase 1: the trainer trains a TAMER-only agent; not counted (§3)."""
@@ -430,7 +431,7 @@ def _train_phase(cfg: LoopConfig, rbf: RBF, lr: Learner, hu: Human, cur: Work, n
         queue_clear(hu.feedback.queue)
 
 
-@njit(cache=True)
+@kernel
 def _run_episodes(cfg: LoopConfig, rbf: RBF, lr: Learner, hu: Human, cur: Work, nxt: Work,
                   rec: Records, rng_env: np.random.Generator, rng_agent: np.random.Generator,
                   rng_trainer: np.random.Generator, rng_train: np.random.Generator) -> None:
@@ -457,7 +458,7 @@ def _run_episodes(cfg: LoopConfig, rbf: RBF, lr: Learner, hu: Human, cur: Work, 
         epsilon *= cfg.epsilon_decay
 
 
-@njit(cache=True)
+@kernel
 def _record(rec: Records, ep: int, out: tuple, training: bool, has_hhat: bool) -> None:
     total, steps, term, trunc, capped, events, beta_sum, agree = out
     rec.reward[ep] = total
@@ -471,14 +472,14 @@ def _record(rec: Records, ep: int, out: tuple, training: bool, has_hhat: bool) -
     rec.agreement[ep] = agree / steps if has_hhat else np.nan
 
 
-@njit(cache=True)
+@kernel
 def _diagnostics_start(fb: Feedback) -> tuple[int, int, float]:
     """Trainer totals at an episode's start; the credit log restarts."""
     fb.credit_log[:] = 0.0
     return trainer_counts(fb.trainer)
 
 
-@njit(cache=True)
+@kernel
 def _record_diagnostics(rec: Records, ep: int, fb: Feedback, before: tuple[int, int, float],
                         agreement: float) -> None:
     """Presses, active seconds, credit accuracy and oracle agreement of episode ``ep``."""
@@ -490,7 +491,7 @@ def _record_diagnostics(rec: Records, ep: int, fb: Feedback, before: tuple[int, 
     rec.oracle_agreement[ep] = agreement
 
 
-@njit(cache=True)
+@runtime  # allocates its Ĥ buffer
 def _oracle_agreement(cfg: LoopConfig, hu: Human) -> float:
     """Share of the fixed state sample on which argmax Ĥ is the oracle's greedy action."""
     n = hu.sample.shape[0]

@@ -22,7 +22,8 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
+
+from tamerbench._jit import kernel, runtime
 
 REPLACING = 0
 ACCUMULATING = 1
@@ -50,13 +51,12 @@ def make_learner(w0: np.ndarray, decay: float) -> Learner:
                    np.array([0.0, 1.0, decay]))
 
 
-@njit(cache=True)
 def weights(lr: Learner) -> np.ndarray:
     """The current weight vector (a copy)."""
     return lr.u + lr.c * lr.scalars[0]
 
 
-@njit(cache=True)
+@kernel
 def fold(lr: Learner, clear: bool) -> None:
     """Fold the lazy state into ``u``; with ``clear`` also remove every trace."""
     s, p = lr.scalars[0], lr.scalars[1]
@@ -67,7 +67,7 @@ def fold(lr: Learner, clear: bool) -> None:
     lr.scalars[1] = 1.0
 
 
-@njit(cache=True)
+@kernel
 def q_value(lr: Learner, block: int, n_state: int, bias: float, action: int,
             idx: np.ndarray, val: np.ndarray, k: int) -> float:
     """Q(s, action) at the featurised state."""
@@ -81,7 +81,7 @@ def q_value(lr: Learner, block: int, n_state: int, bias: float, action: int,
     return total
 
 
-@njit(cache=True)
+@kernel
 def q_values(lr: Learner, block: int, n_state: int, bias: float, n_actions: int,
              idx: np.ndarray, val: np.ndarray, k: int, out: np.ndarray) -> None:
     """Write Q(s, a) for every action at the featurised state into ``out``."""
@@ -89,7 +89,7 @@ def q_values(lr: Learner, block: int, n_state: int, bias: float, n_actions: int,
         out[a] = q_value(lr, block, n_state, bias, a, idx, val, k)
 
 
-@njit(cache=True)
+@kernel
 def raise_traces(lr: Learner, block: int, n_state: int, bias: float, action: int,
                  idx: np.ndarray, val: np.ndarray, k: int, mode: int) -> None:
     """Raise the traces of (s, action)'s active features and its bias feature."""
@@ -108,7 +108,7 @@ def raise_traces(lr: Learner, block: int, n_state: int, bias: float, action: int
         c[j] = new
 
 
-@njit(cache=True)
+@kernel
 def zero_other_traces(lr: Learner, block: int, n_state: int, n_actions: int, action: int,
                       idx: np.ndarray, k: int) -> None:
     """Zero the traces of the other actions' copies of these features (and their bias)."""
@@ -122,7 +122,7 @@ def zero_other_traces(lr: Learner, block: int, n_state: int, n_actions: int, act
             c[j] = 0.0
 
 
-@njit(cache=True)
+@kernel
 def td_update(lr: Learner, step: float) -> None:
     """``w += step * e`` for every weight, then ``e *= gamma * lambda``."""
     p = lr.scalars[1]
@@ -133,7 +133,7 @@ def td_update(lr: Learner, step: float) -> None:
         fold(lr, p == 0.0)
 
 
-@njit(cache=True)
+@kernel
 def egreedy(values: np.ndarray, epsilon: float, prev_action: int, knox_ties: bool,
             rng: np.random.Generator) -> int:
     """Epsilon-greedy choice over ``values``.
@@ -144,11 +144,11 @@ def egreedy(values: np.ndarray, epsilon: float, prev_action: int, knox_ties: boo
     """
     n = values.shape[0]
     if epsilon > 0.0 and rng.random() < epsilon:
-        return int(rng.integers(0, n))
+        return draw_int(rng, n)
     return argmax_ties(values, prev_action, knox_ties, rng)
 
 
-@njit(cache=True)
+@kernel
 def argmax_ties(values: np.ndarray, prev_action: int, knox_ties: bool,
                 rng: np.random.Generator) -> int:
     """Index of the largest value; ties as in :func:`egreedy`. Draws only on a tie."""
@@ -167,10 +167,16 @@ def argmax_ties(values: np.ndarray, prev_action: int, knox_ties: bool,
                 return a
     if knox_ties and 0 <= prev_action < n and values[prev_action] == best:
         return prev_action
-    pick = int(rng.integers(0, n_best))
+    pick = draw_int(rng, n_best)
     for a in range(n):
         if values[a] == best:
             if pick == 0:
                 return a
             pick -= 1
     return 0
+
+
+@runtime  # numba's Generator.integers needs its runtime
+def draw_int(rng: np.random.Generator, n: int) -> int:
+    """A uniform integer in ``[0, n)`` from ``rng`` (``rng.integers(0, n)``)."""
+    return int(rng.integers(0, n))

@@ -105,3 +105,44 @@ def test_feature_layout_matches_knox_human_model(knox_hhat_dir):
     assert weights.shape == (4803,)
     lengths = greedy_episode_lengths(weights, 30, seed=0)
     assert abs(lengths.mean() - 98) <= 10, lengths.mean()
+
+
+_NRT_BALANCE = """
+import json
+from numba.core.runtime import rtsys
+from tamerbench.run import run
+from tamerbench.spec import HhatParams, RunSpec, TrainerParams
+specs = [
+    RunSpec(task="mountain_car", episodes=3),
+    RunSpec(task="mountain_car", episodes=4, technique="control_sharing", mode="simultaneous",
+            cs=2.0, train_episodes=2, trainer=TrainerParams("typical")),
+    RunSpec(task="cart_pole", episodes=3, technique="action_biasing", beta=1.0,
+            train_episodes=2, hhat=HhatParams(kind="knn"), trainer=TrainerParams("ideal")),
+]
+out = []
+for spec in specs:
+    run(spec)
+    before = rtsys.get_allocation_stats()
+    for r in range(1, 4):
+        run(spec.__class__(**{**spec.__dict__, "replicate": r}))
+    after = rtsys.get_allocation_stats()
+    out.append([after.alloc - after.free - (before.alloc - before.free),
+                after.mi_alloc - after.mi_free - (before.mi_alloc - before.mi_free),
+                after.mi_alloc - before.mi_alloc])
+print(json.dumps(out))
+"""
+
+
+def test_compiled_loop_neither_leaks_nor_double_frees():
+    """Per-step code runs without reference counting (``tamerbench._jit.kernel``).
+
+    Numba's allocation statistics over three further runs of each mode must balance:
+    every array handed to compiled code is released once, none is kept.
+    """
+    env = dict(os.environ, NUMBA_NRT_STATS="1")
+    res = subprocess.run([sys.executable, "-c", _NRT_BALANCE], env=env, capture_output=True,
+                         text=True, check=True)
+    for alloc_diff, meminfo_diff, meminfos in json.loads(res.stdout.strip().splitlines()[-1]):
+        assert meminfos > 0  # the statistics are on and count the runs' arrays
+        assert alloc_diff == 0
+        assert meminfo_diff == 0

@@ -17,8 +17,8 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
 
+from tamerbench._jit import kernel
 from tamerbench.tasks.cart_pole import CP_FORCE_NOISE, THETA_THRESHOLD, cp_reset, cp_step
 from tamerbench.tasks.envs import register_envs
 from tamerbench.tasks.mountain_car import mc_reset, mc_step
@@ -72,7 +72,7 @@ def task_info(task: str) -> TaskInfo:
     return TaskInfo(low_arr.size, n_actions, low_arr, np.array(high, dtype=np.float64))
 
 
-@njit(cache=True)
+@kernel
 def env_reset(task: int, variant: int, state: np.ndarray, rng: np.random.Generator) -> None:
     """Write the start state of (task, variant) into ``state`` (float64, length obs_dim).
 
@@ -90,7 +90,7 @@ def env_reset(task: int, variant: int, state: np.ndarray, rng: np.random.Generat
         raise ValueError("unknown task code")
 
 
-@njit(cache=True)
+@kernel
 def env_step(
     task: int, variant: int, state: np.ndarray, action: int, rng: np.random.Generator
 ) -> tuple[float, bool]:

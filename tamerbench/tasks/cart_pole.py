@@ -29,7 +29,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+
+from tamerbench._jit import kernel
 
 GRAVITY = 9.8
 MASSCART = 1.0
@@ -51,7 +52,7 @@ GYM_START = 0.05
 """Half-width of the ``gym`` start interval of every state variable."""
 
 
-@njit(cache=True)
+@kernel
 def cp_reset(state: np.ndarray, gym: bool, rng: np.random.Generator) -> None:
     """Write a start state into ``state`` (length 4), drawing four uniforms from ``rng``.
 
@@ -65,7 +66,7 @@ def cp_reset(state: np.ndarray, gym: bool, rng: np.random.Generator) -> None:
         state[i] = rng.uniform(-half, half)
 
 
-@njit(cache=True)
+@kernel
 def cp_physics(state: np.ndarray, force: float) -> None:
     """Advance ``state`` in place by one Euler step under ``force`` (gymnasium's formulas)."""
     x, x_dot, theta, theta_dot = state[0], state[1], state[2], state[3]
@@ -82,7 +83,7 @@ def cp_physics(state: np.ndarray, force: float) -> None:
     state[3] = theta_dot + TAU * thetaacc
 
 
-@njit(cache=True)
+@kernel
 def cp_failed(state: np.ndarray) -> bool:
     """Whether the pole has fallen past 12 degrees or the cart has left [-2.4, 2.4]."""
     x, theta = state[0], state[2]
@@ -91,7 +92,7 @@ def cp_failed(state: np.ndarray) -> bool:
     )
 
 
-@njit(cache=True)
+@kernel
 def cp_step(
     state: np.ndarray, action: int, gym: bool, noise: float, rng: np.random.Generator
 ) -> tuple[float, bool]:

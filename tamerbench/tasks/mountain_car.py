@@ -26,7 +26,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+
+from tamerbench._jit import kernel
 
 MIN_POSITION = -1.2
 MAX_POSITION = 0.6
@@ -41,7 +42,7 @@ GYM_START = (-0.6, -0.4)
 """Start interval of x in the ``gym`` variant (gymnasium's reset bounds)."""
 
 
-@njit(cache=True)
+@kernel
 def mc_reset(state: np.ndarray, gym: bool, rng: np.random.Generator) -> None:
     """Write a start state into ``state`` (length 2), drawing one uniform from ``rng``.
 
@@ -57,7 +58,7 @@ def mc_reset(state: np.ndarray, gym: bool, rng: np.random.Generator) -> None:
     state[1] = 0.0
 
 
-@njit(cache=True)
+@kernel
 def mc_physics(state: np.ndarray, action: int) -> None:
     """Advance ``[x, v]`` in place by one step of the shared physics."""
     position = state[0]
@@ -72,7 +73,7 @@ def mc_physics(state: np.ndarray, action: int) -> None:
     state[1] = velocity
 
 
-@njit(cache=True)
+@kernel
 def mc_step(state: np.ndarray, action: int, gym: bool) -> tuple[float, bool]:
     """Advance ``state`` in place by one step; return ``(reward, terminated)``.
 

@@ -18,20 +18,21 @@ import math
 import numpy as np
 from numba import njit
 
+from tamerbench._jit import kernel
 from tamerbench.credit import CreditModel, step_credit
 from tamerbench.oracles import Oracle, oracle_q
 from tamerbench.tasks import task_info
 from tamerbench.trainers.core import S_ACTIVE, S_EVENTS, S_PRESSES, Trainer
 
 
-@njit(cache=True)
+@kernel
 def trainer_counts(tr: Trainer) -> tuple[int, int, float]:
     """Running totals ``(events queued, presses, active simulated seconds)``."""
     st = tr.state
     return int(st[S_EVENTS]), int(st[S_PRESSES]), st[S_ACTIVE]
 
 
-@njit(cache=True)
+@kernel
 def credit_share(model: CreditModel, t: float, t_judged: float, total: float) -> float:
     """Share of an event's credit on the step it judged; NaN if unknown or uncredited.
 
@@ -59,7 +60,7 @@ def state_sample(task: str, n: int, seed: int, oracle: Oracle | None = None) -> 
     return np.ascontiguousarray(rng.uniform(low, high, size=(n, low.shape[0])))
 
 
-@njit(cache=True)
+@njit(cache=True)  # allocates; called from Python
 def oracle_actions(oracle: Oracle, states: np.ndarray) -> np.ndarray:
     """The greedy action (lowest index on ties) of ``oracle`` at every row of ``states``."""
     out = np.empty(states.shape[0], np.int64)

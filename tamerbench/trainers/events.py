@@ -17,8 +17,8 @@ then hands them to credit assignment (:mod:`tamerbench.credit`). Every trainer k
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
+from tamerbench._jit import kernel
 from tamerbench.trainers.core import (
     P_REPLAY_MODE,
     S_ACTIVE,
@@ -53,7 +53,7 @@ __all__ = [
 ]
 
 
-@njit(cache=True)
+@kernel
 def _knox_emit(tr: Trainer, t: float, state: np.ndarray, action: int,
                queue: EventQueue) -> int:
     queue_push(queue, t + knox_delay(tr.params), knox_feedback(state, action), t)
@@ -64,7 +64,7 @@ def _knox_emit(tr: Trainer, t: float, state: np.ndarray, action: int,
     return 1
 
 
-@njit(cache=True)
+@kernel
 def trainer_emit(tr: Trainer, t: float, episode: int, step: int, state: np.ndarray,
                  action: int, next_state: np.ndarray, rng: np.random.Generator,
                  queue: EventQueue) -> int:

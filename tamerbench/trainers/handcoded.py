@@ -19,7 +19,8 @@ event on the queue.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+
+from tamerbench._jit import kernel
 
 PRESET = "knox-handcoded"
 KNOX_DELAY = 0
@@ -37,7 +38,7 @@ def knox_params(delay: float = 0.5) -> np.ndarray:
     return np.array([float(delay)])
 
 
-@njit(cache=True)
+@kernel
 def knox_feedback(state: np.ndarray, action: int) -> float:
     """+1 if ``action`` pushes along the velocity ``state[1]`` (right when it is 0), else -1."""
     v = state[1]
@@ -50,7 +51,7 @@ def knox_feedback(state: np.ndarray, action: int) -> float:
     return 1.0 if good else -1.0
 
 
-@njit(cache=True)
+@kernel
 def knox_delay(params: np.ndarray) -> float:
     """The trainer's fixed true delay in seconds."""
     return params[KNOX_DELAY]

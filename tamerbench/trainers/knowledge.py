@@ -74,7 +74,7 @@ def linear_q_table(rbf: RBF, w: np.ndarray, n_actions: int, points: np.ndarray) 
     return _q_table(rbf, make_learner(w, 0.0), n_actions, points)
 
 
-@njit(cache=True)
+@njit(cache=True)  # allocates; called from Python
 def _q_table(rbf: RBF, lr: Learner, n_actions: int, points: np.ndarray) -> np.ndarray:
     idx = np.zeros(rbf.max_active, np.int64)
     val = np.zeros(rbf.max_active)

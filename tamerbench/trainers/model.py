@@ -40,8 +40,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
+from tamerbench._jit import kernel
 from tamerbench.oracles import oracle_q
 from tamerbench.trainers.core import (
     BOLTZMANN,
@@ -79,7 +79,7 @@ from tamerbench.trainers.core import (
 from tamerbench.trainers.queue import EventQueue, queue_push
 
 
-@njit(cache=True)
+@kernel
 def bernoulli(rng: np.random.Generator, p: float) -> bool:
     """True with probability ``p``; draws one uniform only when ``0 < p < 1``."""
     if p <= 0.0:
@@ -89,7 +89,7 @@ def bernoulli(rng: np.random.Generator, p: float) -> bool:
     return rng.random() < p
 
 
-@njit(cache=True)
+@kernel
 def sample_delay(p: np.ndarray, rng: np.random.Generator) -> float:
     """One true reaction delay (seconds) from the distribution in slots ``P_DELAY*``.
 
@@ -105,7 +105,7 @@ def sample_delay(p: np.ndarray, rng: np.random.Generator) -> float:
     return p[P_DELAY1] * math.exp(p[P_DELAY2] * rng.standard_normal())
 
 
-@njit(cache=True)
+@kernel
 def duty_on(p: np.ndarray, t: float) -> bool:
     """Whether the duty cycle has the trainer on at time ``t`` (always, if duty_on = 0)."""
     on = p[P_DUTY_ON]
@@ -114,7 +114,7 @@ def duty_on(p: np.ndarray, t: float) -> bool:
     return t % (on + p[P_DUTY_OFF]) < on
 
 
-@njit(cache=True)
+@kernel
 def feedback_probability(p: np.ndarray, active: float) -> float:
     """``attend * exp(-active / fatigue_seconds)`` (no fatigue factor if that is 0)."""
     prob = p[P_ATTEND]
@@ -123,17 +123,19 @@ def feedback_probability(p: np.ndarray, active: float) -> float:
     return prob
 
 
-@njit(cache=True)
+@kernel
 def normalised_advantage(q: np.ndarray, action: int) -> float:
     """``(q[action] - max q) / (max q - min q)`` in [-1, 0]; 0 when all values are equal."""
-    best, worst = q.max(), q.min()
+    best = worst = q[0]
+    for a in range(1, q.shape[0]):
+        best, worst = max(best, q[a]), min(worst, q[a])
     spread = best - worst
     if not spread > 0.0:
         return 0.0
     return (q[action] - best) / spread
 
 
-@njit(cache=True)
+@kernel
 def judge_sign(p: np.ndarray, z: float, rng: np.random.Generator) -> int:
     """+1 approve, -1 disapprove, 0 silence (threshold dead band) for advantage ``z``."""
     tol = p[P_TOLERANCE]
@@ -148,7 +150,7 @@ def judge_sign(p: np.ndarray, z: float, rng: np.random.Generator) -> int:
     return -1
 
 
-@njit(cache=True)
+@kernel
 def press_count(p: np.ndarray, z: float) -> int:
     """Presses 1..max_presses from the relative margin of ``z`` from the threshold."""
     tol = p[P_TOLERANCE]
@@ -161,7 +163,7 @@ def press_count(p: np.ndarray, z: float) -> int:
     return min(n, int(p[P_MAX_PRESSES]))
 
 
-@njit(cache=True)
+@kernel
 def deliver(tr: Trainer, t: float, sign: int, n: int, rng: np.random.Generator,
             queue: EventQueue) -> int:
     """Queue ``n`` presses of sign ``sign`` judging the step at ``t``; returns events queued."""
@@ -186,7 +188,7 @@ def deliver(tr: Trainer, t: float, sign: int, n: int, rng: np.random.Generator,
     return events
 
 
-@njit(cache=True)
+@kernel
 def model_emit(tr: Trainer, t: float, state: np.ndarray, action: int,
                rng: np.random.Generator, queue: EventQueue) -> int:
     """Judge the step starting at ``t`` (steps 1-8 of the module docstring)."""

@@ -11,7 +11,8 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
+
+from tamerbench._jit import kernel
 
 
 class EventQueue(NamedTuple):
@@ -40,7 +41,7 @@ def make_queue(capacity: int = 64) -> EventQueue:
                       np.zeros(1, np.int64), np.zeros(1, np.int64))
 
 
-@njit(cache=True)
+@kernel
 def queue_push(q: EventQueue, t: float, h: float, judged: float) -> None:
     """Insert event ``(t, h)`` (judging the step started at ``judged``) in time order.
 
@@ -67,7 +68,7 @@ def queue_push(q: EventQueue, t: float, h: float, judged: float) -> None:
     q.count[0] = n + 1
 
 
-@njit(cache=True)
+@kernel
 def queue_pop_due_judged(q: EventQueue, t_now: float) -> tuple[bool, float, float, float]:
     """Pop the earliest event if its time is ``<= t_now``: ``(has, t, h, t_judged)``."""
     if q.count[0] == 0:
@@ -80,14 +81,14 @@ def queue_pop_due_judged(q: EventQueue, t_now: float) -> tuple[bool, float, floa
     return True, q.t[slot], q.h[slot], q.judged[slot]
 
 
-@njit(cache=True)
+@kernel
 def queue_pop_due(q: EventQueue, t_now: float) -> tuple[bool, float, float]:
     """Pop the earliest event if its time is ``<= t_now``: ``(has, t, h)``."""
     has, t, h, _ = queue_pop_due_judged(q, t_now)
     return has, t, h
 
 
-@njit(cache=True)
+@kernel
 def queue_clear(q: EventQueue) -> None:
     """Drop every queued event."""
     q.head[0] = 0

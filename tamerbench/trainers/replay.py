@@ -25,8 +25,8 @@ import math
 from pathlib import Path
 
 import numpy as np
-from numba import njit
 
+from tamerbench._jit import kernel
 from tamerbench.trainers.core import (
     LOG_COLUMNS,
     REPLAY_STEP,
@@ -159,13 +159,13 @@ def write_log(path: str | Path, mode: int, log: np.ndarray) -> None:
     path.write_text("\n".join(lines) + "\n", encoding="utf-8")
 
 
-@njit(cache=True)
+@kernel
 def _before(log: np.ndarray, i: int, episode: int, step: int) -> bool:
     """Whether log row ``i`` judges a step before (episode, step)."""
     return log[i, 0] < episode or (log[i, 0] == episode and log[i, 1] < step)
 
 
-@njit(cache=True)
+@kernel
 def replay_emit(tr: Trainer, t: float, episode: int, step: int, rng: np.random.Generator,
                 queue: EventQueue, mode: int) -> int:
     """Queue the logged events of the step starting at ``t`` (see the module docstring)."""

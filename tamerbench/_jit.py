@@ -1,0 +1,81 @@
+"""Decorators for compiled code: :func:`kernel` for per-step code, :func:`runtime` for the rest.
+
+Numba counts references to every array it handles: a compiled function increments the
+count of each array argument (and of each array taken out of a tuple) on entry and
+decrements it on exit, and LLVM removes few of these atomic operations across calls. In
+the episode loop they were more than half of a SARSA step (about 130 per mountain-car
+step). Per-step code never allocates or frees an array: every buffer is made in Python
+before the run and outlives it. A :func:`kernel` is therefore compiled without numba's
+runtime (``_nrt=False``, numba's own option for allocation-free code): inside compiled
+code the caller's references keep the arrays alive.
+
+Called from Python, a function compiled that way would never release the arrays it was
+given, so a kernel's Python calls go to a twin compiled with the runtime on; compiled
+callers get the kernel itself.
+
+Rules for a kernel:
+
+* it must not allocate an array (numba refuses to compile it if it does);
+* it may call kernels, and :func:`runtime` functions that return no array.
+
+A function called from a kernel inherits ``_nrt=False`` unless it sets the option, and
+numba keeps one compiled version per signature. Code that needs the runtime (sorting,
+some of numpy's random generators) is therefore compiled with :func:`runtime`, which sets
+it on explicitly; such a function must not return an array to a kernel.
+
+Under ``NUMBA_DISABLE_JIT=1`` both decorators return the plain Python function.
+"""
+
+from __future__ import annotations
+
+import types
+from collections.abc import Callable
+from typing import Any
+
+from numba import njit
+from numba.core import config
+from numba.core.registry import CPUDispatcher
+
+
+class KernelDispatcher(CPUDispatcher):
+    """A dispatcher compiled without numba's runtime whose Python calls use a twin with it."""
+
+    _from_python: Any = None
+
+    def __call__(self, *args: Any, **kwargs: Any) -> Any:
+        """Run the twin compiled with the runtime, which releases what Python passed in."""
+        twin = self._from_python
+        if twin is None:
+            options = {k: v for k, v in self.targetoptions.items() if k != "_nrt"}
+            twin = self._from_python = njit(cache=True, _nrt=True, **options)(
+                _renamed(self.py_func, "__from_python"))
+        return twin(*args, **kwargs)
+
+
+def _renamed(fn: types.FunctionType, suffix: str) -> types.FunctionType:
+    """A copy of ``fn`` whose qualified name ends in ``suffix`` (its own cache files)."""
+    copy = types.FunctionType(fn.__code__, fn.__globals__, fn.__name__, fn.__defaults__,
+                              fn.__closure__)
+    copy.__qualname__ = fn.__qualname__ + suffix
+    copy.__module__, copy.__doc__ = fn.__module__, fn.__doc__
+    copy.__kwdefaults__ = fn.__kwdefaults__
+    return copy
+
+
+def kernel(fn: Callable[..., Any] | None = None, **options: Any) -> Any:
+    """Compile a per-step function without numba's runtime (cached); bare or with options."""
+
+    def wrap(func: Callable[..., Any]) -> Any:
+        if config.DISABLE_JIT:
+            return func
+        disp = KernelDispatcher(py_func=func, locals={},
+                                targetoptions={**options, "_nrt": False})
+        disp.enable_caching()
+        return disp
+
+    return wrap if fn is None else wrap(fn)
+
+
+def runtime(fn: Callable[..., Any]) -> Any:
+    """``njit(cache=True)`` with numba's runtime on, even when called from a kernel."""
+    return njit(cache=True, _nrt=True)(fn)
