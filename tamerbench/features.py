@@ -13,7 +13,8 @@ Sparse evaluation: only kernels within ``radius`` grid cells of the state in eve
 dimension are evaluated, where ``radius`` is the smallest number of cells beyond which a
 kernel's value is below ``cutoff`` in that dimension alone; values below ``cutoff`` are
 then dropped. The joint value is computed as the product of per-dimension Gaussians,
-which equals ``exp(-0.5 * d**2 / w)`` up to floating-point rounding.
+which equals ``exp(-0.5 * d**2 / w)`` up to floating-point rounding. Active features
+come in mixed-radix order of their indices (ascending).
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ import math
 from typing import NamedTuple
 
 import numpy as np
+from numba import njit
 
 from tamerbench._jit import kernel
 
@@ -46,6 +48,7 @@ class RBF(NamedTuple):
             therefore not safe to share between threads; build one per run.
         scratch_idx: Work area of ``max_active`` indices.
         scratch_val: Work area of ``max_active`` values.
+        step: ``exp(-spacing**2 / width)``, the ratio of successive Gaussian ratios.
     """
 
     low: np.ndarray
@@ -63,6 +66,7 @@ class RBF(NamedTuple):
     scratch_vals: np.ndarray
     scratch_idx: np.ndarray
     scratch_val: np.ndarray
+    step: float
 
 
 def make_rbf(
@@ -93,15 +97,15 @@ def make_rbf(
     return RBF(low, high, n, float(lo), float(hi), float(width), float(bias), int(radius),
                float(cutoff), int(n_state), int(n_state + 1), int(max_active),
                np.zeros((dim, 2 * radius + 1)), np.zeros(max_active, np.int64),
-               np.zeros(max_active))
+               np.zeros(max_active), math.exp(-spacing * spacing / width))
 
 
 @kernel
-def _dim_window(rbf: RBF, i: int, x: float) -> tuple[int, int, int]:
+def _dim_window(rbf: RBF, i: int, x: float) -> tuple[int, int]:
     """Fill ``scratch_vals[i]`` with dimension ``i``'s Gaussians near state value ``x``.
 
-    Returns (first mean index, number of means, index of the largest value). Uses the
-    Gaussian's ratio recurrence, so only two exponentials are evaluated per dimension.
+    Returns (first mean index, number of means). Uses the Gaussian's ratio recurrence, so
+    only two exponentials are evaluated per dimension.
     """
     spacing = (rbf.hi - rbf.lo) / (rbf.n - 1)
     z = rbf.lo + (rbf.hi - rbf.lo) * (x - rbf.low[i]) / (rbf.high[i] - rbf.low[i])
@@ -111,13 +115,12 @@ def _dim_window(rbf: RBF, i: int, x: float) -> tuple[int, int, int]:
     d = z - (rbf.lo + a * spacing)
     g = math.exp(-0.5 * d * d / rbf.width)
     ratio = math.exp((spacing * d - 0.5 * spacing * spacing) / rbf.width)
-    step = math.exp(-spacing * spacing / rbf.width)
     out = rbf.scratch_vals[i]
     for k in range(b - a):
         out[k] = g
         g *= ratio
-        ratio *= step
-    return a, b - a, centre - a
+        ratio *= rbf.step
+    return a, b - a
 
 
 @kernel
@@ -125,15 +128,15 @@ def rbf_active(rbf: RBF, state: np.ndarray, idx: np.ndarray, val: np.ndarray) ->
     """Write the active state features' indices and values into ``idx``/``val``.
 
     Returns the number ``k`` of kernels whose value is at least ``cutoff``; ``idx[:k]``
-    index the state block (``0 <= idx < n_state``, first dimension outermost), and the
-    bias is not included. Buffers need ``max_active`` entries. The tensor product is
-    expanded one dimension at a time, scanning outward from each dimension's peak and
-    stopping where the partial product can no longer reach ``cutoff``.
+    index the state block (``0 <= idx < n_state``, first dimension outermost, ascending),
+    and the bias is not included. Buffers need ``max_active`` entries. The tensor product
+    is expanded one dimension at a time, keeping the partial products that are at least
+    ``cutoff`` (the later factors are at most 1, so no dropped product could recover).
     """
     dim = state.shape[0]
     count = 1
     for i in range(dim):
-        a, size, peak = _dim_window(rbf, i, state[i])
+        a, size = _dim_window(rbf, i, state[i])
         # ping-pong so that the last dimension writes into the caller's buffers
         if (dim - i) % 2 == 1:
             src_idx, src_val, dst_idx, dst_val = rbf.scratch_idx, rbf.scratch_val, idx, val
@@ -142,52 +145,84 @@ def rbf_active(rbf: RBF, state: np.ndarray, idx: np.ndarray, val: np.ndarray) ->
         if i == 0:
             src_idx[0] = 0
             src_val[0] = 1.0
-        count = _expand(rbf, rbf.scratch_vals[i], a, size, peak, src_idx, src_val, count,
-                        dst_idx, dst_val)
+        count = _expand(rbf.n, rbf.cutoff, rbf.scratch_vals[i], a, size, src_idx, src_val,
+                        count, dst_idx, dst_val)
     return count
 
 
 @kernel
-def _expand(rbf, g, a, size, peak, src_idx, src_val, count, dst_idx, dst_val) -> int:
-    """Multiply each partial product by this dimension's values that keep it >= cutoff."""
+def _expand(n: int, cutoff: float, g: np.ndarray, a: int, size: int, src_idx: np.ndarray,
+            src_val: np.ndarray, count: int, dst_idx: np.ndarray, dst_val: np.ndarray) -> int:
+    """Multiply each partial product by this dimension's values; keep those >= cutoff.
+
+    Branch-free: every product is written and the write position advances only for the
+    kept ones (so ``dst`` needs room for ``count * size`` entries, which ``max_active``
+    bounds).
+    """
     out = 0
     for j in range(count):
-        base = src_idx[j] * rbf.n + a
+        base = src_idx[j] * n + a
         p = src_val[j]
-        for k in range(peak, -1, -1):
+        for k in range(size):
             v = p * g[k]
-            if v < rbf.cutoff:
-                break
             dst_idx[out] = base + k
             dst_val[out] = v
-            out += 1
-        for k in range(peak + 1, size):
-            v = p * g[k]
-            if v < rbf.cutoff:
-                break
-            dst_idx[out] = base + k
-            dst_val[out] = v
-            out += 1
+            out += v >= cutoff
     return out
 
 
 @kernel
 def sa_value(rbf: RBF, w: np.ndarray, action: int, idx: np.ndarray, val: np.ndarray,
              k: int) -> float:
-    """Linear value of (state, action): action block of ``w`` dot the sparse features + bias."""
+    """Linear value of (state, action): action block of ``w`` dot the sparse features + bias.
+
+    Summed in feature order, then the bias term: the same bits as :func:`sa_values`.
+    """
     offset = action * rbf.block
-    total = w[offset + rbf.n_state] * rbf.bias
+    total = 0.0
     for j in range(k):
         total += w[offset + idx[j]] * val[j]
-    return total
+    return total + w[offset + rbf.n_state] * rbf.bias
 
 
 @kernel
 def sa_values(rbf: RBF, w: np.ndarray, n_actions: int, idx: np.ndarray, val: np.ndarray,
               k: int, out: np.ndarray) -> None:
-    """Write the linear value of every action at the featurised state into ``out``."""
-    for a in range(n_actions):
-        out[a] = sa_value(rbf, w, a, idx, val, k)
+    """Write the linear value of every action at the featurised state into ``out``.
+
+    Up to three actions share one pass over the features (each feature's index and value
+    are loaded once); each action's value is summed as in :func:`sa_value`.
+    """
+    if n_actions > 3:
+        for a in range(n_actions):
+            out[a] = sa_value(rbf, w, a, idx, val, k)
+        return
+    o1, o2 = min(1, n_actions - 1) * rbf.block, min(2, n_actions - 1) * rbf.block
+    t0 = t1 = t2 = 0.0
+    for m in range(k):
+        j, v = idx[m], val[m]
+        t0 += w[j] * v
+        t1 += w[o1 + j] * v
+        t2 += w[o2 + j] * v
+    jb = rbf.n_state
+    out[0] = t0 + w[jb] * rbf.bias
+    if n_actions > 1:
+        out[1] = t1 + w[o1 + jb] * rbf.bias
+    if n_actions > 2:
+        out[2] = t2 + w[o2 + jb] * rbf.bias
+
+
+@njit(cache=True)  # allocates; called from Python
+def rbf_rows(rbf: RBF, states: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Active features of every row of ``states``: row ``i`` is ``idx, val[ptr[i]:ptr[i+1]]``."""
+    n, m = states.shape[0], rbf.max_active
+    ptr = np.zeros(n + 1, np.int64)
+    idx = np.zeros(n * m, np.int64)
+    val = np.zeros(n * m)
+    for i in range(n):
+        lo = ptr[i]
+        ptr[i + 1] = lo + rbf_active(rbf, states[i], idx[lo:lo + m], val[lo:lo + m])
+    return ptr, idx[:ptr[n]].copy(), val[:ptr[n]].copy()
 
 
 def rbf_dense(rbf: RBF, state: np.ndarray) -> np.ndarray:

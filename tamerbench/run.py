@@ -31,7 +31,7 @@ from typing import NamedTuple
 import numpy as np
 
 from tamerbench import combine, hhat
-from tamerbench._jit import kernel, runtime
+from tamerbench._jit import kernel
 from tamerbench.credit import (
     NOT_READY,
     SAMPLE,
@@ -44,7 +44,7 @@ from tamerbench.credit import (
     make_credit_buffer,
     make_credit_model,
 )
-from tamerbench.features import RBF, make_rbf, rbf_active
+from tamerbench.features import RBF, make_rbf, rbf_active, rbf_rows
 from tamerbench.oracles import ORACLE_DIR, load_oracle
 from tamerbench.sarsa import (
     ACCUMULATING,
@@ -52,8 +52,7 @@ from tamerbench.sarsa import (
     Learner,
     fold,
     make_learner,
-    q_value,
-    q_values,
+    q_values_slopes,
     raise_traces,
     td_update,
     zero_other_traces,
@@ -163,6 +162,7 @@ class Work(NamedTuple):
     h: np.ndarray
     betas: np.ndarray
     scratch: np.ndarray
+    slope: np.ndarray  # dQ/dS per action (sarsa.q_values_slopes)
 
 
 class Model(NamedTuple):
@@ -206,6 +206,10 @@ class Human(NamedTuple):
     influence: Influence
     sample: np.ndarray  # (n, dim) fixed states for the oracle agreement (n = 0: none)
     sample_ref: np.ndarray  # (n,) the oracle's greedy action at each sample state
+    sample_ptr: np.ndarray  # (n + 1,) state i's Ĥ features are sample_idx/val[ptr[i]:ptr[i+1]]
+    sample_idx: np.ndarray
+    sample_val: np.ndarray
+    sample_h: np.ndarray  # (n_actions,) work area
 
 
 # ----------------------------------------------------------------------------- per state
@@ -213,11 +217,11 @@ class Human(NamedTuple):
 
 @kernel
 def _observe(cfg: LoopConfig, rbf: RBF, lr: Learner, state: np.ndarray, idx: np.ndarray,
-             val: np.ndarray, ks: np.ndarray, q: np.ndarray) -> None:
-    """Featurise ``state`` and fill Q of every action (arrays of a :class:`Work`)."""
+             val: np.ndarray, ks: np.ndarray, q: np.ndarray, slope: np.ndarray) -> None:
+    """Featurise ``state`` and fill Q of every action and its slope (arrays of a :class:`Work`)."""
     k = rbf_active(rbf, state, idx, val)
     ks[0] = k
-    q_values(lr, rbf.block, rbf.n_state, rbf.bias, cfg.n_actions, idx, val, k, q)
+    q_values_slopes(lr, rbf.block, rbf.n_state, rbf.bias, cfg.n_actions, idx, val, k, q, slope)
 
 
 @kernel
@@ -362,7 +366,7 @@ def _episode(cfg: LoopConfig, tech: int, rbf: RBF, lr: Learner, md: Model, fb: F
     trainer = human and cfg.trainer != TRAINER_NONE
     influence = human and cfg.mode == SIMULTANEOUS
     env_reset(cfg.task, cfg.variant, cur.state, rng_env)
-    _observe(cfg, rbf, lr, cur.state, cur.idx, cur.val, cur.k, cur.q)
+    _observe(cfg, rbf, lr, cur.state, cur.idx, cur.val, cur.k, cur.q, cur.slope)
     if human:
         _observe_human(cfg, md, inf, cur, beta_ep)
     a = combine.select_action_betas(tech, cur.q, cur.h, cur.betas, epsilon, -1,
@@ -398,17 +402,16 @@ def _episode(cfg: LoopConfig, tech: int, rbf: RBF, lr: Learner, md: Model, fb: F
             if learn:
                 td_update(lr, cfg.alpha * delta)
             break
-        _observe(cfg, rbf, lr, nxt.state, nxt.idx, nxt.val, nxt.k, nxt.q)
+        _observe(cfg, rbf, lr, nxt.state, nxt.idx, nxt.val, nxt.k, nxt.q, nxt.slope)
         if human:
             _observe_human(cfg, md, inf, nxt, beta_ep)
         a2 = combine.select_action_betas(tech, nxt.q, nxt.h, nxt.betas, epsilon, a,
                                          cfg.knox_ties, rng_agent, nxt.scratch)
         if learn:
             q_next = combine.td_value(tech, nxt.q[a2], nxt.h[a2], nxt.betas[a2])
-            td_update(lr, cfg.alpha * (delta + cfg.gamma * q_next))
-            # Q(s', .) moved with the update: refresh Q(s', a') for the next TD error
-            nxt.q[a2] = q_value(lr, rbf.block, rbf.n_state, rbf.bias, a2, nxt.idx, nxt.val,
-                                nxt.k[0])
+            ds = td_update(lr, cfg.alpha * (delta + cfg.gamma * q_next))
+            # Q(s', a') moved with the update; the next TD error needs its new value
+            nxt.q[a2] += nxt.slope[a2] * ds
         if truncated:
             break
         cur, nxt = nxt, cur
@@ -491,23 +494,23 @@ def _record_diagnostics(rec: Records, ep: int, fb: Feedback, before: tuple[int, 
     rec.oracle_agreement[ep] = agreement
 
 
-@runtime  # allocates its Ĥ buffer
+@kernel
 def _oracle_agreement(cfg: LoopConfig, hu: Human) -> float:
     """Share of the fixed state sample on which argmax Ĥ is the oracle's greedy action."""
     n = hu.sample.shape[0]
     if n == 0 or cfg.hhat_kind == hhat.NONE:
         return np.nan
-    h = np.zeros(cfg.n_actions)
-    md, fb = hu.model, hu.feedback
+    h, md, ptr = hu.sample_h, hu.model, hu.sample_ptr
     hits = 0
     for i in range(n):
-        state = hu.sample[i]
-        k = 0
-        if cfg.hhat_kind != hhat.KNN:
-            k = rbf_active(md.rbf_h, state, fb.s_idx, fb.s_val)
-        hhat.predict(cfg.hhat_kind, md.rbf_h, md.w_h, md.knn, cfg.n_actions, state, fb.s_idx,
-                     fb.s_val, k, h)
-        hits += int(np.argmax(h) == hu.sample_ref[i])
+        lo = ptr[i]
+        hhat.predict(cfg.hhat_kind, md.rbf_h, md.w_h, md.knn, cfg.n_actions, hu.sample[i],
+                     hu.sample_idx[lo:], hu.sample_val[lo:], ptr[i + 1] - lo, h)
+        best = 0
+        for a in range(1, cfg.n_actions):
+            if h[a] > h[best]:
+                best = a
+        hits += int(best == hu.sample_ref[i])
     return hits / n
 
 
@@ -573,7 +576,7 @@ def _make_work(spec: RunSpec, rbf: RBF, rbf_h: RBF, rbf_e: RBF, n_actions: int) 
     return Work(np.zeros(dim), np.zeros(m, np.int64), np.zeros(m), np.zeros(m, np.int64),
                 np.zeros(m), np.zeros(m, np.int64), np.zeros(m), np.zeros(3, np.int64),
                 np.zeros(n_actions), np.zeros(n_actions), np.zeros(n_actions),
-                np.zeros(n_actions))
+                np.zeros(n_actions), np.zeros(n_actions))
 
 
 def _make_records(n: int) -> Records:
@@ -605,11 +608,34 @@ def _make_human(spec: RunSpec, cfg: LoopConfig, rbf_h: RBF, rbf_e: RBF) -> Human
     feedback = Feedback(trainer, make_queue(256), credit, make_credit_buffer(credit, info.obs_dim),
                         np.zeros(info.obs_dim), np.zeros(m, np.int64), np.zeros(m),
                         np.zeros(1, np.int64), np.zeros(2))
+    ptr, idx, val = _sample_features(spec, sample.shape[0], cfg.hhat_kind == hhat.KNN)
     return Human(model, feedback, Influence(rbf_e, combine.make_eligibility(e_size)), sample,
-                 ref)
+                 ref, ptr, idx, val, np.zeros(cfg.n_actions))
 
 
 _NO_SAMPLE = (np.zeros((0, 1)), np.zeros(0, np.int64))
+
+
+def _sample_features(spec: RunSpec, n_states: int,
+                     knn: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The agreement sample's features on Ĥ's grid, as rows ``ptr, idx, val``.
+
+    Computed once per process and grid; a k-NN Ĥ reads the states instead (empty rows).
+    """
+    if knn or n_states == 0:
+        return np.zeros(n_states + 1, np.int64), np.zeros(1, np.int64), np.zeros(1)
+    h = spec.hhat
+    return _sample_features_cached(spec.task, spec.variant, h.rbf_per_dim, h.rel_width,
+                                   spec.sarsa.cutoff)
+
+
+@functools.lru_cache(maxsize=16)
+def _sample_features_cached(task: str, variant: str, n: int, rel_width: float,
+                            cutoff: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    info = task_info(task)
+    lo, hi = FEATURE_RANGE[task]
+    rbf = make_rbf(info.low, info.high, n, rel_width, HHAT_BIAS, lo, hi, cutoff)
+    return rbf_rows(rbf, _agreement_sample(task, variant)[0])
 
 
 @functools.cache

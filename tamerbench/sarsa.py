@@ -68,17 +68,29 @@ def fold(lr: Learner, clear: bool) -> None:
 
 
 @kernel
+def q_parts(lr: Learner, block: int, n_state: int, bias: float, action: int,
+            idx: np.ndarray, val: np.ndarray, k: int) -> tuple[float, float]:
+    """``(U, C)`` with ``Q(s, action) = U + C * S``: the feature dot products of ``u`` and ``c``.
+
+    Summed in feature order, then the bias term: the same bits as :func:`q_values_slopes`.
+    """
+    u, c = lr.u, lr.c
+    off = action * block
+    su = sc = 0.0
+    for m in range(k):
+        j = off + idx[m]
+        su += u[j] * val[m]
+        sc += c[j] * val[m]
+    jb = off + n_state
+    return su + u[jb] * bias, sc + c[jb] * bias
+
+
+@kernel
 def q_value(lr: Learner, block: int, n_state: int, bias: float, action: int,
             idx: np.ndarray, val: np.ndarray, k: int) -> float:
     """Q(s, action) at the featurised state."""
-    u, c, s = lr.u, lr.c, lr.scalars[0]
-    off = action * block
-    jb = off + n_state
-    total = (u[jb] + c[jb] * s) * bias
-    for m in range(k):
-        j = off + idx[m]
-        total += (u[j] + c[j] * s) * val[m]
-    return total
+    big_u, big_c = q_parts(lr, block, n_state, bias, action, idx, val, k)
+    return big_u + big_c * lr.scalars[0]
 
 
 @kernel
@@ -90,22 +102,68 @@ def q_values(lr: Learner, block: int, n_state: int, bias: float, n_actions: int,
 
 
 @kernel
+def q_values_slopes(lr: Learner, block: int, n_state: int, bias: float, n_actions: int,
+                    idx: np.ndarray, val: np.ndarray, k: int, out: np.ndarray,
+                    slope: np.ndarray) -> None:
+    """As :func:`q_values`, and write each action's ``C`` (:func:`q_parts`) into ``slope``.
+
+    A TD update changes only ``S``, so afterwards Q(s, a) is ``out[a] + slope[a] * dS``
+    (:func:`td_update` returns dS): no second pass over the features. Up to three actions
+    share one pass over the features, with independent sums.
+    """
+    if n_actions > 3:
+        for a in range(n_actions):
+            _store(out, slope, a, q_parts(lr, block, n_state, bias, a, idx, val, k),
+                   lr.scalars[0])
+        return
+    u, c = lr.u, lr.c
+    o1, o2 = min(1, n_actions - 1) * block, min(2, n_actions - 1) * block
+    u0 = u1 = u2 = c0 = c1 = c2 = 0.0
+    for m in range(k):
+        j, v = idx[m], val[m]
+        u0 += u[j] * v
+        c0 += c[j] * v
+        u1 += u[o1 + j] * v
+        c1 += c[o1 + j] * v
+        u2 += u[o2 + j] * v
+        c2 += c[o2 + j] * v
+    s = lr.scalars[0]
+    _store(out, slope, 0, (u0 + u[n_state] * bias, c0 + c[n_state] * bias), s)
+    if n_actions > 1:
+        jb = o1 + n_state
+        _store(out, slope, 1, (u1 + u[jb] * bias, c1 + c[jb] * bias), s)
+    if n_actions > 2:
+        jb = o2 + n_state
+        _store(out, slope, 2, (u2 + u[jb] * bias, c2 + c[jb] * bias), s)
+
+
+@kernel(inline="always")
+def _store(out: np.ndarray, slope: np.ndarray, a: int, parts: tuple[float, float],
+           s: float) -> None:
+    out[a] = parts[0] + parts[1] * s
+    slope[a] = parts[1]
+
+
+@kernel
 def raise_traces(lr: Learner, block: int, n_state: int, bias: float, action: int,
                  idx: np.ndarray, val: np.ndarray, k: int, mode: int) -> None:
     """Raise the traces of (s, action)'s active features and its bias feature."""
     u, c, s, p = lr.u, lr.c, lr.scalars[0], lr.scalars[1]
     off = action * block
     inv = 1.0 / p
-    for m in range(k + 1):
-        if m < k:
-            j, v = off + idx[m], val[m]
-        elif bias != 0.0:
-            j, v = off + n_state, bias
-        else:
-            break
-        new = c[j] + v * inv if mode == ACCUMULATING else max(c[j], v * inv)
-        u[j] += (c[j] - new) * s
-        c[j] = new
+    accumulate = mode == ACCUMULATING
+    for m in range(k):
+        _raise(u, c, off + idx[m], val[m] * inv, s, accumulate)
+    if bias != 0.0:
+        _raise(u, c, off + n_state, bias * inv, s, accumulate)
+
+
+@kernel(inline="always")
+def _raise(u: np.ndarray, c: np.ndarray, j: int, x: float, s: float, accumulate: bool) -> None:
+    """Raise trace coefficient ``c[j]`` by ``x`` (replace: to at least ``x``), keeping ``w[j]``."""
+    new = c[j] + x if accumulate else max(c[j], x)
+    u[j] += (c[j] - new) * s
+    c[j] = new
 
 
 @kernel
@@ -123,14 +181,20 @@ def zero_other_traces(lr: Learner, block: int, n_state: int, n_actions: int, act
 
 
 @kernel
-def td_update(lr: Learner, step: float) -> None:
-    """``w += step * e`` for every weight, then ``e *= gamma * lambda``."""
+def td_update(lr: Learner, step: float) -> float:
+    """``w += step * e`` for every weight, then ``e *= gamma * lambda``; returns dS.
+
+    dS is the change of ``S`` (``step * p``): Q of any state-action moved by its ``C``
+    times dS (:func:`q_values`).
+    """
     p = lr.scalars[1]
-    lr.scalars[0] += step * p
+    ds = step * p
+    lr.scalars[0] += ds
     p *= lr.scalars[2]
     lr.scalars[1] = p
     if p < RENORM_AT:
         fold(lr, p == 0.0)
+    return ds
 
 
 @kernel
