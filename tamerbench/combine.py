@@ -170,16 +170,17 @@ def elig_beta(el: Eligibility, idx: np.ndarray, val: np.ndarray, k: int, cs: flo
     same beta (but not the same trace growth in :func:`elig_train`). Returns 0 when no
     feature is active; always within [0, c_s] for c_s >= 0.
     """
-    s = el.scale[0]
     num = 0.0
     den = 0.0
     for j in range(k):
         f = val[j]
-        num += min(1.0, s * el.raw[offset + idx[j]]) * f
+        num += el.raw[offset + idx[j]] * f
         den += f
     if den <= 0.0:
         return 0.0
-    return cs * min(1.0, max(0.0, num / den))
+    # every e_i = scale * raw_i is at most 1 (elig_train clamps it), so the clamp of
+    # each term is only a rounding guard: clamping the mean does the same
+    return cs * min(1.0, max(0.0, el.scale[0] * num / den))
 
 
 @kernel
@@ -187,10 +188,10 @@ def elig_train(el: Eligibility, idx: np.ndarray, val: np.ndarray, k: int, a: flo
                offset: int = 0) -> None:
     """Trained step: e_i <- min(1, e_i + a * f_n,i) on the active features (f_n as above)."""
     s = el.scale[0]
+    inv = 1.0 / s
     for j in range(k):
         i = offset + idx[j]
-        e = min(1.0, s * el.raw[i] + a * val[j])
-        el.raw[i] = e / s
+        el.raw[i] = min(1.0, s * el.raw[i] + a * val[j]) * inv
 
 
 @kernel

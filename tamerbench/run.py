@@ -181,8 +181,9 @@ class Feedback(NamedTuple):
     credit: CreditModel
     buf: CreditBuffer
     sample_state: np.ndarray
-    s_idx: np.ndarray
-    s_val: np.ndarray
+    step_idx: np.ndarray  # (buffer slots, features): Ĥ features of each pending step
+    step_val: np.ndarray
+    step_k: np.ndarray
     clock: np.ndarray  # [global step count]
     credit_log: np.ndarray  # [sum of credit shares on the judged step, events counted]
 
@@ -258,6 +259,14 @@ def _eligibility_betas(cfg: LoopConfig, inf: Influence, wk: Work) -> None:
 
 
 @kernel(inline="always")
+def _h_features(cfg: LoopConfig, wk: Work) -> tuple[np.ndarray, np.ndarray, int]:
+    """Ĥ's features of ``wk.state`` (after :func:`_observe_human`): Q's own on a shared grid."""
+    if cfg.h_shares_q_features:
+        return wk.idx, wk.val, wk.k[0]
+    return wk.h_idx, wk.h_val, wk.k[1]
+
+
+@kernel(inline="always")
 def _elig_features(cfg: LoopConfig, wk: Work) -> tuple[np.ndarray, np.ndarray, int]:
     """The eligibility module's features of ``wk.state``: Q's own when the grids agree."""
     if cfg.e_shares_q_features:
@@ -276,19 +285,17 @@ def _learn_ready(cfg: LoopConfig, md: Model, fb: Feedback, t_now: float, flush: 
     """Finalise steps that can receive no more credit and learn their samples (fn. 5)."""
     while True:
         if flush:
-            status, action, label, _, _ = credit_flush(fb.buf, fb.credit, fb.sample_state)
+            status, action, label, _, index = credit_flush(fb.buf, fb.credit, fb.sample_state)
         else:
-            status, action, label, _, _ = credit_pop_ready(fb.buf, fb.credit, t_now,
-                                                           fb.sample_state)
+            status, action, label, _, index = credit_pop_ready(fb.buf, fb.credit, t_now,
+                                                               fb.sample_state)
         if status == NOT_READY:
             return
         if status != SAMPLE:
             continue
-        k = 0
-        if cfg.hhat_kind == hhat.LINEAR:
-            k = rbf_active(md.rbf_h, fb.sample_state, fb.s_idx, fb.s_val)
+        slot = index % fb.step_k.shape[0]
         hhat.update(cfg.hhat_kind, md.rbf_h, md.w_h, md.knn, action, fb.sample_state,
-                    fb.s_idx, fb.s_val, k, label, cfg.hhat_lr)
+                    fb.step_idx[slot], fb.step_val[slot], fb.step_k[slot], label, cfg.hhat_lr)
 
 
 @kernel
@@ -305,7 +312,14 @@ def _human_before(cfg: LoopConfig, md: Model, fb: Feedback, wk: Work, action: in
             fb.credit_log[0] += share
             fb.credit_log[1] += 1.0
     _learn_ready(cfg, md, fb, t_now, False)
-    credit_push_step(fb.buf, wk.state, action, t_now, training)
+    index = credit_push_step(fb.buf, wk.state, action, t_now, training)
+    if training and cfg.hhat_kind == hhat.LINEAR:  # keep the step's features for its sample
+        slot = index % fb.step_k.shape[0]
+        hidx, hval, hk = _h_features(cfg, wk)
+        for m in range(hk):
+            fb.step_idx[slot, m] = hidx[m]
+            fb.step_val[slot, m] = hval[m]
+        fb.step_k[slot] = hk
 
 
 @kernel
@@ -605,9 +619,13 @@ def _make_human(spec: RunSpec, cfg: LoopConfig, rbf_h: RBF, rbf_e: RBF) -> Human
     e_size = rbf_e.n_state if cfg.elig_state_only else cfg.n_actions * rbf_e.block
     model = Model(rbf_h, _hhat_weights(spec, rbf_h, cfg.n_actions),
                   hhat.make_knn(cfg.n_actions, info.low, info.high, n_train))
-    feedback = Feedback(trainer, make_queue(256), credit, make_credit_buffer(credit, info.obs_dim),
-                        np.zeros(info.obs_dim), np.zeros(m, np.int64), np.zeros(m),
-                        np.zeros(1, np.int64), np.zeros(2))
+    buf = make_credit_buffer(credit, info.obs_dim)
+    slots = buf.t_start.shape[0]
+    if cfg.hhat_kind != hhat.LINEAR:
+        m = 1
+    feedback = Feedback(trainer, make_queue(256), credit, buf, np.zeros(info.obs_dim),
+                        np.zeros((slots, m), np.int64), np.zeros((slots, m)),
+                        np.zeros(slots, np.int64), np.zeros(1, np.int64), np.zeros(2))
     ptr, idx, val = _sample_features(spec, sample.shape[0], cfg.hhat_kind == hhat.KNN)
     return Human(model, feedback, Influence(rbf_e, combine.make_eligibility(e_size)), sample,
                  ref, ptr, idx, val, np.zeros(cfg.n_actions))
