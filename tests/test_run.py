@@ -129,6 +129,18 @@ for spec in specs:
     out.append([after.alloc - after.free - (before.alloc - before.free),
                 after.mi_alloc - after.mi_free - (before.mi_alloc - before.mi_free),
                 after.mi_alloc - before.mi_alloc])
+# a kernel called straight from Python (as the gymnasium classes do every step)
+import numpy as np
+from tamerbench.tasks import env_reset, env_step
+state, rng = np.zeros(2), np.random.default_rng(0)
+env_reset(0, 0, state, rng)
+before = rtsys.get_allocation_stats()
+for _ in range(100):
+    env_step(0, 0, state, 1, rng)
+after = rtsys.get_allocation_stats()
+out.append([after.alloc - after.free - (before.alloc - before.free),
+            after.mi_alloc - after.mi_free - (before.mi_alloc - before.mi_free),
+            after.mi_alloc - before.mi_alloc])
 print(json.dumps(out))
 """
 
@@ -136,8 +148,9 @@ print(json.dumps(out))
 def test_compiled_loop_neither_leaks_nor_double_frees():
     """Per-step code runs without reference counting (``tamerbench._jit.kernel``).
 
-    Numba's allocation statistics over three further runs of each mode must balance:
-    every array handed to compiled code is released once, none is kept.
+    Numba's allocation statistics over three further runs of each mode, and over direct
+    Python calls of a kernel, must balance: every array handed to compiled code is
+    released once, none is kept.
     """
     env = dict(os.environ, NUMBA_NRT_STATS="1")
     res = subprocess.run([sys.executable, "-c", _NRT_BALANCE], env=env, capture_output=True,
