@@ -190,26 +190,30 @@ def sa_values(rbf: RBF, w: np.ndarray, n_actions: int, idx: np.ndarray, val: np.
               k: int, out: np.ndarray) -> None:
     """Write the linear value of every action at the featurised state into ``out``.
 
-    Up to three actions share one pass over the features (each feature's index and value
-    are loaded once); each action's value is summed as in :func:`sa_value`.
+    Two or three actions share one pass over the features (each feature's index and
+    value are loaded once); each action's value is summed as in :func:`sa_value`.
     """
-    if n_actions > 3:
+    b, jb, bias = rbf.block, rbf.n_state, rbf.bias
+    if n_actions == 3:
+        t0 = t1 = t2 = 0.0
+        for m in range(k):
+            j, v = idx[m], val[m]
+            t0 += w[j] * v
+            t1 += w[b + j] * v
+            t2 += w[2 * b + j] * v
+        out[2] = t2 + w[2 * b + jb] * bias
+    elif n_actions == 2:
+        t0 = t1 = 0.0
+        for m in range(k):
+            j, v = idx[m], val[m]
+            t0 += w[j] * v
+            t1 += w[b + j] * v
+    else:
         for a in range(n_actions):
             out[a] = sa_value(rbf, w, a, idx, val, k)
         return
-    o1, o2 = min(1, n_actions - 1) * rbf.block, min(2, n_actions - 1) * rbf.block
-    t0 = t1 = t2 = 0.0
-    for m in range(k):
-        j, v = idx[m], val[m]
-        t0 += w[j] * v
-        t1 += w[o1 + j] * v
-        t2 += w[o2 + j] * v
-    jb = rbf.n_state
-    out[0] = t0 + w[jb] * rbf.bias
-    if n_actions > 1:
-        out[1] = t1 + w[o1 + jb] * rbf.bias
-    if n_actions > 2:
-        out[2] = t2 + w[o2 + jb] * rbf.bias
+    out[0] = t0 + w[jb] * bias
+    out[1] = t1 + w[b + jb] * bias
 
 
 @njit(cache=True)  # allocates; called from Python

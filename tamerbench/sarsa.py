@@ -108,33 +108,37 @@ def q_values_slopes(lr: Learner, block: int, n_state: int, bias: float, n_action
     """As :func:`q_values`, and write each action's ``C`` (:func:`q_parts`) into ``slope``.
 
     A TD update changes only ``S``, so afterwards Q(s, a) is ``out[a] + slope[a] * dS``
-    (:func:`td_update` returns dS): no second pass over the features. Up to three actions
-    share one pass over the features, with independent sums.
+    (:func:`td_update` returns dS): no second pass over the features. Two or three
+    actions share one pass over the features, with independent sums.
     """
-    if n_actions > 3:
+    u, c, s = lr.u, lr.c, lr.scalars[0]
+    if n_actions == 3:
+        o1, o2 = block, 2 * block
+        u0 = u1 = u2 = c0 = c1 = c2 = 0.0
+        for m in range(k):
+            j, v = idx[m], val[m]
+            u0 += u[j] * v
+            c0 += c[j] * v
+            u1 += u[o1 + j] * v
+            c1 += c[o1 + j] * v
+            u2 += u[o2 + j] * v
+            c2 += c[o2 + j] * v
+        _store(out, slope, 2, (u2 + u[o2 + n_state] * bias, c2 + c[o2 + n_state] * bias), s)
+    elif n_actions == 2:
+        o1 = block
+        u0 = u1 = c0 = c1 = 0.0
+        for m in range(k):
+            j, v = idx[m], val[m]
+            u0 += u[j] * v
+            c0 += c[j] * v
+            u1 += u[o1 + j] * v
+            c1 += c[o1 + j] * v
+    else:
         for a in range(n_actions):
-            _store(out, slope, a, q_parts(lr, block, n_state, bias, a, idx, val, k),
-                   lr.scalars[0])
+            _store(out, slope, a, q_parts(lr, block, n_state, bias, a, idx, val, k), s)
         return
-    u, c = lr.u, lr.c
-    o1, o2 = min(1, n_actions - 1) * block, min(2, n_actions - 1) * block
-    u0 = u1 = u2 = c0 = c1 = c2 = 0.0
-    for m in range(k):
-        j, v = idx[m], val[m]
-        u0 += u[j] * v
-        c0 += c[j] * v
-        u1 += u[o1 + j] * v
-        c1 += c[o1 + j] * v
-        u2 += u[o2 + j] * v
-        c2 += c[o2 + j] * v
-    s = lr.scalars[0]
     _store(out, slope, 0, (u0 + u[n_state] * bias, c0 + c[n_state] * bias), s)
-    if n_actions > 1:
-        jb = o1 + n_state
-        _store(out, slope, 1, (u1 + u[jb] * bias, c1 + c[jb] * bias), s)
-    if n_actions > 2:
-        jb = o2 + n_state
-        _store(out, slope, 2, (u2 + u[jb] * bias, c2 + c[jb] * bias), s)
+    _store(out, slope, 1, (u1 + u[o1 + n_state] * bias, c1 + c[o1 + n_state] * bias), s)
 
 
 @kernel(inline="always")
