@@ -194,26 +194,22 @@ def sa_values(rbf: RBF, w: np.ndarray, n_actions: int, idx: np.ndarray, val: np.
     value are loaded once); each action's value is summed as in :func:`sa_value`.
     """
     b, jb, bias = rbf.block, rbf.n_state, rbf.bias
-    if n_actions == 3:
-        t0 = t1 = t2 = 0.0
-        for m in range(k):
-            j, v = idx[m], val[m]
-            t0 += w[j] * v
-            t1 += w[b + j] * v
-            t2 += w[2 * b + j] * v
-        out[2] = t2 + w[2 * b + jb] * bias
-    elif n_actions == 2:
-        t0 = t1 = 0.0
-        for m in range(k):
-            j, v = idx[m], val[m]
-            t0 += w[j] * v
-            t1 += w[b + j] * v
-    else:
+    if not 2 <= n_actions <= 3:
         for a in range(n_actions):
             out[a] = sa_value(rbf, w, a, idx, val, k)
         return
+    three = n_actions == 3  # loop-invariant: the compiler makes one loop per case
+    t0 = t1 = t2 = 0.0
+    for m in range(k):
+        j, v = idx[m], val[m]
+        t0 += w[j] * v
+        t1 += w[b + j] * v
+        if three:
+            t2 += w[2 * b + j] * v
     out[0] = t0 + w[jb] * bias
     out[1] = t1 + w[b + jb] * bias
+    if three:
+        out[2] = t2 + w[2 * b + jb] * bias
 
 
 @njit(cache=True)  # allocates; called from Python

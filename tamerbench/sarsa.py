@@ -112,33 +112,26 @@ def q_values_slopes(lr: Learner, block: int, n_state: int, bias: float, n_action
     actions share one pass over the features, with independent sums.
     """
     u, c, s = lr.u, lr.c, lr.scalars[0]
-    if n_actions == 3:
-        o1, o2 = block, 2 * block
-        u0 = u1 = u2 = c0 = c1 = c2 = 0.0
-        for m in range(k):
-            j, v = idx[m], val[m]
-            u0 += u[j] * v
-            c0 += c[j] * v
-            u1 += u[o1 + j] * v
-            c1 += c[o1 + j] * v
-            u2 += u[o2 + j] * v
-            c2 += c[o2 + j] * v
-        _store(out, slope, 2, (u2 + u[o2 + n_state] * bias, c2 + c[o2 + n_state] * bias), s)
-    elif n_actions == 2:
-        o1 = block
-        u0 = u1 = c0 = c1 = 0.0
-        for m in range(k):
-            j, v = idx[m], val[m]
-            u0 += u[j] * v
-            c0 += c[j] * v
-            u1 += u[o1 + j] * v
-            c1 += c[o1 + j] * v
-    else:
+    if not 2 <= n_actions <= 3:
         for a in range(n_actions):
             _store(out, slope, a, q_parts(lr, block, n_state, bias, a, idx, val, k), s)
         return
+    three = n_actions == 3  # loop-invariant: the compiler makes one loop per case
+    o1, o2 = block, 2 * block
+    u0 = u1 = u2 = c0 = c1 = c2 = 0.0
+    for m in range(k):
+        j, v = idx[m], val[m]
+        u0 += u[j] * v
+        c0 += c[j] * v
+        u1 += u[o1 + j] * v
+        c1 += c[o1 + j] * v
+        if three:
+            u2 += u[o2 + j] * v
+            c2 += c[o2 + j] * v
     _store(out, slope, 0, (u0 + u[n_state] * bias, c0 + c[n_state] * bias), s)
     _store(out, slope, 1, (u1 + u[o1 + n_state] * bias, c1 + c[o1 + n_state] * bias), s)
+    if three:
+        _store(out, slope, 2, (u2 + u[o2 + n_state] * bias, c2 + c[o2 + n_state] * bias), s)
 
 
 @kernel(inline="always")
