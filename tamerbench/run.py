@@ -229,10 +229,8 @@ def _observe(cfg: LoopConfig, rbf: RBF, lr: Learner, state: np.ndarray, idx: np.
 def _observe_human(cfg: LoopConfig, md: Model, inf: Influence, wk: Work, beta_ep: float) -> None:
     """Fill Ĥ and beta of every action at ``wk.state`` (after :func:`_observe`)."""
     if cfg.hhat_kind != hhat.KNN:
-        if cfg.h_shares_q_features:  # same grid as Q: read Q's features, no copy
-            hidx, hval, hk = wk.idx, wk.val, wk.k[0]
-        else:
-            hidx, hval = wk.h_idx, wk.h_val
+        hidx, hval, hk = _h_features(cfg, wk)
+        if not cfg.h_shares_q_features:
             hk = rbf_active(md.rbf_h, wk.state, hidx, hval)
         wk.k[1] = hk
         hhat.linear_predict(md.rbf_h, md.w_h, cfg.n_actions, hidx, hval, hk, wk.h)
@@ -532,9 +530,13 @@ def _oracle_agreement(cfg: LoopConfig, hu: Human) -> float:
 
 
 def _grid(spec: RunSpec, n: int, rel_width: float, bias: float) -> RBF:
-    info = task_info(spec.task)
-    lo, hi = FEATURE_RANGE[spec.task]
-    return make_rbf(info.low, info.high, n, rel_width, bias, lo, hi, spec.sarsa.cutoff)
+    return _task_grid(spec.task, n, rel_width, bias, spec.sarsa.cutoff)
+
+
+def _task_grid(task: str, n: int, rel_width: float, bias: float, cutoff: float) -> RBF:
+    info = task_info(task)
+    lo, hi = FEATURE_RANGE[task]
+    return make_rbf(info.low, info.high, n, rel_width, bias, lo, hi, cutoff)
 
 
 def q_grid(spec: RunSpec) -> RBF:
@@ -615,14 +617,12 @@ def _make_human(spec: RunSpec, cfg: LoopConfig, rbf_h: RBF, rbf_e: RBF) -> Human
                            seed=child_seed(spec, "knowledge"))
     credit = make_credit_model(spec.credit)
     sample, ref = _agreement_sample(spec.task, spec.variant) if uses_hhat(spec) else _NO_SAMPLE
-    m = max(rbf_h.max_active, 1)
     e_size = rbf_e.n_state if cfg.elig_state_only else cfg.n_actions * rbf_e.block
     model = Model(rbf_h, _hhat_weights(spec, rbf_h, cfg.n_actions),
                   hhat.make_knn(cfg.n_actions, info.low, info.high, n_train))
     buf = make_credit_buffer(credit, info.obs_dim)
     slots = buf.t_start.shape[0]
-    if cfg.hhat_kind != hhat.LINEAR:
-        m = 1
+    m = rbf_h.max_active if cfg.hhat_kind == hhat.LINEAR else 1  # Ĥ features per pending step
     feedback = Feedback(trainer, make_queue(256), credit, buf, np.zeros(info.obs_dim),
                         np.zeros((slots, m), np.int64), np.zeros((slots, m)),
                         np.zeros(slots, np.int64), np.zeros(1, np.int64), np.zeros(2))
@@ -650,9 +650,7 @@ def _sample_features(spec: RunSpec, n_states: int,
 @functools.lru_cache(maxsize=16)
 def _sample_features_cached(task: str, variant: str, n: int, rel_width: float,
                             cutoff: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    info = task_info(task)
-    lo, hi = FEATURE_RANGE[task]
-    rbf = make_rbf(info.low, info.high, n, rel_width, HHAT_BIAS, lo, hi, cutoff)
+    rbf = _task_grid(task, n, rel_width, HHAT_BIAS, cutoff)
     return rbf_rows(rbf, _agreement_sample(task, variant)[0])
 
 
