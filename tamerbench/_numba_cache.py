@@ -2,8 +2,10 @@
 
 ``@njit(cache=True)`` invalidates a cached function only when *its own* file changes;
 a caller compiled against an older version of a function in another module keeps the
-old machine code. Keying the cache folder by a digest of every source file of the
-package rules that out, after an edit or an upgrade alike. ``NUMBA_CACHE_DIR``, when
+old machine code. Keying the cache folder by a digest of every source file that compiled
+code can see rules that out, after an edit or an upgrade alike. The harness and report
+modules (:data:`UNCOMPILED`) hold no compiled code and no constant a kernel reads, so
+editing them keeps the cache warm. ``NUMBA_CACHE_DIR``, when
 set, wins; if the cache folder cannot be created, numba's default (``__pycache__``)
 stays in use.
 """
@@ -16,12 +18,24 @@ from pathlib import Path
 
 PACKAGE = Path(__file__).resolve().parent
 
+#: Package files and folders (relative paths) that compiled code never reads; the test
+#: ``test_uncompiled_modules_hold_no_compiled_code`` checks that none of them uses numba.
+UNCOMPILED = ("report", "cli.py", "study.py", "results.py", "execute.py", "progress.py",
+              "spec.py", "bench.py")
+
+
+def _seen_by_compiled_code(rel: str) -> bool:
+    return not any(rel == u or rel.startswith(u + "/") for u in UNCOMPILED)
+
 
 def source_digest(root: Path = PACKAGE) -> str:
-    """16 hex digits of SHA-256 over the relative paths and bytes of ``root``'s ``*.py``."""
+    """16 hex digits of SHA-256 over the paths and bytes of ``root``'s compiled-visible ``*.py``."""
     h = hashlib.sha256()
     for path in sorted(root.rglob("*.py")):
-        h.update(path.relative_to(root).as_posix().encode())
+        rel = path.relative_to(root).as_posix()
+        if not _seen_by_compiled_code(rel):
+            continue
+        h.update(rel.encode())
         h.update(path.read_bytes())
     return h.hexdigest()[:16]
 

@@ -1,4 +1,5 @@
 import os
+import re
 import subprocess
 import sys
 
@@ -33,3 +34,25 @@ def test_numba_cache_dir_wins(tmp_path):
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
                          check=True)
     assert out.stdout.strip() == str(tmp_path / "mine")
+
+
+def test_uncompiled_modules_hold_no_compiled_code():
+    """Files left out of the cache key define no compiled function and use no numba."""
+    from tamerbench._numba_cache import PACKAGE, _seen_by_compiled_code
+
+    left_out = [p for p in PACKAGE.rglob("*.py")
+                if not _seen_by_compiled_code(p.relative_to(PACKAGE).as_posix())]
+    assert left_out
+    pattern = re.compile(r"^\s*(@(kernel|runtime|njit|numba)|import numba|from numba)", re.M)
+    for path in left_out:
+        m = pattern.search(path.read_text())
+        assert m is None, f"{path} uses {m and m[0]!r} but is left out of the cache key"
+
+
+def test_editing_the_report_keeps_the_cache_key(tmp_path):
+    (tmp_path / "sarsa.py").write_text("x = 1\n")
+    (tmp_path / "report").mkdir()
+    (tmp_path / "report" / "render.py").write_text("y = 2\n")
+    before = source_digest(tmp_path)
+    (tmp_path / "report" / "render.py").write_text("y = 3\n")
+    assert source_digest(tmp_path) == before
