@@ -1,0 +1,217 @@
+"""Findings verdicts on synthetic studies built so that each finding holds, fails or is
+underpowered, and once on a results folder written and loaded through tamerbench.results."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+import synth
+
+from tamerbench.report import findings as F
+from tamerbench.report import stats
+
+AB, CS, QA, RS = F.AB, F.CS, F.QA, F.RS
+MC_SEQ = dict(sarsa=-115.0, tamer=-101.0, reward_shaping=(-114.0, -106.0, -112.0),
+              q_augmentation=(-110.0, -108.0, -106.0), action_biasing=(-105.0, -96.0, -100.0),
+              control_sharing=(-104.0, -102.0, -98.0))
+CP_SEQ = dict(sarsa=190.0, tamer=150.0, reward_shaping=(180.0, 190.0, 185.0),
+              q_augmentation=(200.0, 220.0, 210.0), action_biasing=(230.0, 255.0, 240.0),
+              control_sharing=(240.0, 245.0, 230.0))
+MC_SIM = {("sarsa", ""): (-120.0, -120.0), (AB, "start"): (-100.0, -100.0),
+          (AB, "later"): (-120.0, -98.0), (CS, "start"): (-101.0, -101.0),
+          (CS, "later"): (-120.0, -99.0)}
+CP_SIM = {("sarsa", ""): (100.0, 100.0), (AB, "start"): (220.0, 220.0),
+          (AB, "later"): (100.0, 230.0), (CS, "start"): (210.0, 210.0),
+          (CS, "later"): (100.0, 222.0)}
+
+
+def paper_like(n_seq: int = 40, n_sim: int = 30, mc_seq: dict | None = None,
+               cp_seq: dict | None = None, mc_sim: dict | None = None,
+               cp_sim: dict | None = None) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """Run and episode frames of four studies in which every finding holds (by default)."""
+    seq = pd.concat([
+        synth.sequential("seq-mc", "mountain_car", mc_seq or MC_SEQ, n_seq, 1, sd=3.0,
+                         sources=("H1", "H2"), end_shift=dict(tamer=-10.0)),
+        synth.sequential("seq-cp", "cart_pole", cp_seq or CP_SEQ, n_seq, 2, sd=10.0)])
+    episodes = pd.concat([
+        synth.sim_episodes("sim-mc", "mountain_car", mc_sim or MC_SIM, n_sim, 3,
+                           F.PAPER_CS["mountain_car"], later=21, sd=1.5),
+        synth.sim_episodes("sim-cp", "cart_pole", cp_sim or CP_SIM, n_sim, 4,
+                           F.PAPER_CS["cart_pole"], later=26, sd=5.0)], ignore_index=True)
+    runs = pd.concat([seq, stats.per_run_metrics(episodes)], ignore_index=True)
+    return runs, episodes
+
+
+def verdict_of(runs: pd.DataFrame, episodes: pd.DataFrame, number: int) -> list[str]:
+    v = F.verdicts(runs, 0.05, episodes)
+    return list(v.loc[v["finding"] == number, "verdict"])
+
+
+@pytest.fixture(scope="module")
+def holding() -> pd.DataFrame:
+    runs, episodes = paper_like()
+    return F.verdicts(runs, 0.05, episodes)
+
+
+def test_every_finding_reproduced_when_built_to_hold(holding: pd.DataFrame) -> None:
+    assert list(holding["finding"]) == list(range(1, 10))
+    assert list(holding["verdict"]) == ["reproduced"] * 9, holding[["finding", "verdict"]]
+    assert holding["p"].max() < 0.05
+
+
+def _with(base: dict, **changes: object) -> dict:
+    return {**base, **changes}
+
+
+FAILS = {
+    1: dict(mc_seq=_with(MC_SEQ, control_sharing=(-104.0, -103.0, -102.0))),  # CS < TAMER mean
+    2: dict(mc_seq=_with(MC_SEQ, q_augmentation=(-110.0, -115.0, -114.0))),  # QA ≈ SARSA
+    3: dict(cp_seq=_with(CP_SEQ, control_sharing=(150.0, 170.0, 160.0))),  # CS < SARSA
+    4: dict(cp_seq=_with(CP_SEQ, q_augmentation=(200.0, 260.0, 210.0))),  # QA beats AB
+    5: dict(cp_seq=_with(CP_SEQ, reward_shaping=(180.0, 215.0, 185.0))),  # RS changes SARSA
+    6: dict(mc_seq=_with(MC_SEQ, reward_shaping=(-104.0, -103.0, -105.0))),  # RS worst > QA's
+    7: dict(cp_sim={**CP_SIM, (CS, "later"): (100.0, 95.0)}),  # CS later below SARSA
+    8: dict(mc_sim={**MC_SIM, (AB, "later"): (-100.0, -99.0)}),  # later as good as start
+    9: dict(cp_sim={**CP_SIM, (AB, "later"): (100.0, 200.0)}),  # worse after prior learning
+}
+
+
+@pytest.mark.parametrize("number", sorted(FAILS))
+def test_finding_not_reproduced_when_built_to_fail(number: int) -> None:
+    runs, episodes = paper_like(**FAILS[number])
+    assert verdict_of(runs, episodes, number) == ["not reproduced"]
+
+
+def test_underpowered_designs_are_inconclusive_even_when_every_test_rejects() -> None:
+    runs, episodes = paper_like(n_seq=8, n_sim=3)
+    v = F.verdicts(runs, 0.05, episodes)
+    assert set(v["verdict"]) == {"inconclusive: underpowered"}
+    assert (v["min_power"] < 0.8).all()
+
+
+def test_paper_run_counts_are_powered_with_the_quarter_selection() -> None:
+    comp = F.components(paper_like(n_seq=40, n_sim=30)[0], 0.05)
+    seq = comp[comp["finding"] <= 6]
+    assert set(seq["n_a"]) == {30} and not seq["underpowered"].any()
+
+
+def test_missing_conditions_are_named() -> None:
+    runs, episodes = paper_like()
+    only_mc = runs[(runs["study"] == "seq-mc") & (runs["technique"] != "tamer")]
+    v = F.verdicts(only_mc, 0.05, episodes).set_index("finding")["verdict"]
+    assert v[1].startswith("not measurable: needs tamer runs with Ĥ from H1")
+    assert v[3] == "not measurable: needs sequential runs on cart_pole"
+    assert v[7].startswith("not measurable: needs ")
+    assert "simultaneous runs on mountain_car" in v[7] and "simultaneous runs on cart_pole" in v[7]
+
+
+def test_sim_finding_needs_the_papers_cs() -> None:
+    runs, episodes = paper_like()
+    runs = runs.assign(cs=np.where(runs["technique"] == CS, 5.0, runs["cs"]))
+    v = F.verdicts(runs, 0.05, episodes).set_index("finding")["verdict"]
+    assert "at c_s 2" in v[7] and v[7].startswith("not measurable")
+
+
+def test_edge_of_range_best_beta_is_flagged() -> None:
+    comp = F.components(paper_like()[0], 0.05)
+    notes = " ".join(comp["notes"].dropna())
+    assert "control_sharing (H1): best beta 1 at the edge" in notes
+    assert "action_biasing (H1): best beta" not in notes  # its optimum 10 is bracketed
+
+
+def test_paired_test_used_for_replicate_matched_arms() -> None:
+    comp = F.components(paper_like()[0], 0.05)
+    made = comp[comp["missing"] == ""]
+    assert set(made["test"]) <= {"paired t", "paired t (TOST)"}
+    assert made["corr"].between(-1, 1).all()
+
+
+def test_several_studies_per_task_give_one_row_each() -> None:
+    runs, episodes = paper_like()
+    extra = synth.sequential("seq-mc-2", "mountain_car", MC_SEQ, 40, 9, sd=3.0,
+                             end_shift=dict(tamer=-10.0))
+    v = F.verdicts(pd.concat([runs, extra], ignore_index=True), 0.05, episodes)
+    assert list(v.loc[v["finding"] == 1, "scope"]) == ["seq-mc", "seq-mc-2"]
+    assert list(v.loc[v["finding"] == 6, "scope"]) == ["seq-cp + seq-mc", "seq-cp + seq-mc-2"]
+
+
+SIM_CP_TEXT = """
+[study]
+name = "sim-cp-tiny"
+seed = 5
+runs = 30
+episodes = 60
+
+[defaults]
+task = "cart_pole"
+mode = "simultaneous"
+trainer.preset = "typical"
+hhat.kind = "knn"
+
+[[conditions]]
+technique = "sarsa"
+
+[[conditions]]
+technique = "action_biasing"
+cs = 200.0
+train_start = 1
+train_episodes = 12
+
+[[conditions]]
+technique = "action_biasing"
+cs = 200.0
+train_start = 26
+train_episodes = 8
+
+[[conditions]]
+technique = "control_sharing"
+cs = 1.0
+train_start = 1
+train_episodes = 12
+
+[[conditions]]
+technique = "control_sharing"
+cs = 1.0
+train_start = 26
+train_episodes = 8
+"""
+
+
+def _fake_arrays(spec, levels: dict) -> dict[str, np.ndarray]:
+    """Per-episode rewards at the condition's level (before / from its training start)."""
+    rng = np.random.default_rng([spec.replicate, len(spec.condition)])
+    ep = np.arange(1, spec.episodes + 1)
+    sched = "" if spec.technique == "sarsa" else ("start" if spec.train_start == 1 else "later")
+    before, after = levels[(spec.technique, sched)]
+    reward = np.where(ep >= spec.train_start, after, before) + 5.0 * rng.standard_normal() \
+        + 2.0 * rng.standard_normal(ep.size)
+    training = (spec.technique != "sarsa") & (ep >= spec.train_start) \
+        & (ep < spec.train_start + spec.train_episodes)
+    return dict(episode=ep, reward=reward, steps=np.full(ep.size, 100), feedback_events=np.zeros(
+        ep.size, dtype=np.int64), training=training, mean_beta=np.zeros(ep.size))
+
+
+def test_findings_from_a_results_folder(tmp_path) -> None:
+    """The real data path: run files written by tamerbench.results, loaded back."""
+    from tamerbench import results
+    from tamerbench.study import parse_study
+
+    study = parse_study(SIM_CP_TEXT, tmp_path)
+    store = results.open_store(study, tmp_path / "results")
+    store.begin(backend="test")
+    for spec in study.specs:
+        store.write(spec, _fake_arrays(spec, CP_SIM))
+    store.finish("complete")
+    episodes = results.load(store.root)
+    runs = stats.per_run_metrics(episodes)
+    v = F.verdicts(runs, 0.05, episodes).set_index("finding")
+    comp = F.components(runs, 0.05, episodes)
+    for number in (7, 8, 9):  # cart pole measured and holding; mountain car missing
+        assert v.loc[number, "verdict"] == "not measurable: needs simultaneous runs on " \
+            "mountain_car"
+        assert v.loc[number, "scope"] == "sim-cp-tiny"
+        made = comp[(comp["finding"] == number) & (comp["missing"] == "")]
+        assert len(made) == {7: 4, 8: 2, 9: 2}[number] and made["significant"].all()
+        assert set(made["test"]) == {"paired t"} and (made["n_a"] == 30).all()
+    assert v.loc[1, "verdict"] == "not measurable: needs sequential runs on mountain_car"
