@@ -1,0 +1,76 @@
+"""Interval estimates, probability of improvement and performance profiles against values
+worked out by hand or by exact enumeration of the bootstrap distribution."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from tamerbench.report import intervals as iv
+
+
+def test_iqm_by_hand() -> None:
+    assert iv.iqm(np.arange(1.0, 9.0)) == pytest.approx(4.5)  # mean of 3, 4, 5, 6
+    assert iv.iqm(np.array([[1.0, 2, 3, 100], [0, 0, 4, 4]]), axis=1) == pytest.approx([2.5, 2])
+
+
+def test_bootstrap_indices_stay_within_strata() -> None:
+    strata = np.array(["a", "b", "a", "b", "b"])
+    idx = iv.bootstrap_indices(strata, np.random.default_rng(0), 500)
+    assert idx.shape == (500, 5)
+    assert (strata[idx] == strata[None, :]).all()
+    assert set(np.unique(idx[:, 1])) == {1, 3, 4}  # every member of stratum b is drawn
+
+
+@pytest.mark.parametrize("name", ["mean", "median", "iqm"])
+def test_bootstrap_ci_matches_exact_enumeration(name: str) -> None:
+    """Percentile CI from 40,000 resamples vs the exact bootstrap distribution (4^4 draws)."""
+    x = np.array([0.0, 1.0, 3.0, 7.0])
+    fn = iv.ESTIMATORS[name]
+    exact = np.array([fn(x[list(c)]) for c in itertools.product(range(4), repeat=4)])
+    est = iv.stratified_bootstrap_ci(x, fn, np.random.default_rng(1), n_resamples=40_000)
+    assert est.estimate == pytest.approx(fn(x))
+    for got, q in ((est.low, 2.5), (est.high, 97.5)):
+        lo, hi = np.percentile(exact, q - 0.3), np.percentile(exact, q + 0.3)
+        assert lo - 1e-9 <= got <= hi + 1e-9, (name, q, got, lo, hi)
+
+
+def test_interval_estimates_frame() -> None:
+    runs = pd.DataFrame(dict(condition=["a"] * 4 + ["b"] * 2, mean_reward=[1.0, 2, 3, 4, 5, 5],
+                             end_reward=[0.0] * 6))
+    out = iv.interval_estimates(runs, ["condition"], np.random.default_rng(0), n_resamples=200)
+    assert len(out) == 2 * 2 * 3
+    row = out[(out.condition == "a") & (out.metric == "mean_reward") & (out.estimator == "iqm")]
+    assert row["estimate"].item() == pytest.approx(2.5) and row["n"].item() == 4
+    b = out[(out.condition == "b") & (out.metric == "mean_reward")]
+    assert (b["low"] == 5).all() and (b["high"] == 5).all()
+
+
+def test_probability_of_improvement_by_hand() -> None:
+    # pairs (x, y): (1,2) 0, (1,2) 0, (2,2) .5, (2,2) .5, (3,2) 1, (3,2) 1 -> 3 / 6
+    assert iv.probability_of_improvement([1, 2, 3], [2, 2]) == pytest.approx(0.5)
+    assert iv.probability_of_improvement([5, 6], [1, 2, 3]) == 1.0
+    m = iv.poi_matrix({"x": [5.0, 6.0, 7.0], "y": [1.0, 2.0, 6.0]}, np.random.default_rng(0),
+                      n_resamples=300)
+    xy = m[(m.row == "x") & (m.col == "y")].iloc[0]
+    # by hand: x=5 beats 1,2 (2), x=6 beats 1,2 and ties 6 (2.5), x=7 beats all (3) -> 7.5/9
+    assert xy["poi"] == pytest.approx(7.5 / 9)
+    yx = m[(m.row == "y") & (m.col == "x")].iloc[0]
+    assert yx["poi"] == pytest.approx(1 - 7.5 / 9)
+    assert 0 <= xy["low"] <= xy["poi"] <= xy["high"] <= 1
+    assert m[m.row == m.col]["poi"].eq(0.5).all()
+
+
+def test_performance_profile_by_hand() -> None:
+    prof = iv.performance_profile([1.0, 2.0, 2.0, 5.0], [0.0, 1.0, 2.0, 4.0, 5.0])
+    assert prof.tolist() == [1.0, 0.75, 0.25, 0.25, 0.0]
+    low, high = iv.profile_band([1.0, 2.0, 2.0, 5.0], [0.0, 5.0], np.random.default_rng(0), 500)
+    assert low.tolist() == [1.0, 0.0] and high.tolist() == [1.0, 0.0]
+
+
+def test_reward_bounds() -> None:
+    assert iv.reward_bounds("mountain_car", "rl-library") == (-500.0, 0.0)
+    assert iv.reward_bounds("cart_pole", "rl-library") == (-1.0, 300.0)
