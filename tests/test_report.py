@@ -50,6 +50,14 @@ def synth(tasks=("mountain_car",), betas=(1.0, 2.0), runs=6, episodes=30, mistak
     return frame if mistakes else frame.drop(columns="trainer_mistake_prob")
 
 
+INTERVAL_FIGURES = ("intervals_", "poi_", "profiles_")
+
+
+def _figs(folder: Path) -> list[Path]:
+    """The figure files other than the interval-estimate figures (tested in test_intervals)."""
+    return sorted(p for p in folder.glob("*.png") if not p.name.startswith(INTERVAL_FIGURES))
+
+
 @pytest.fixture(scope="module")
 def report(tmp_path_factory):
     out = tmp_path_factory.mktemp("report")
@@ -81,21 +89,22 @@ def test_full_success_power_note_and_provenance(report):
 
 def test_figures_are_written_and_embedded(report):
     out, md, page = report
-    names = sorted(p.name for p in (out / "figures").glob("*.png"))
+    names = sorted(p.name for p in _figs(out / "figures"))
     assert names == ["curves_mountain_car.png", "sensitivity_beta_mountain_car.png"]
     for name in names:
         data = (out / "figures" / name).read_bytes()
         assert data.startswith(PNG) and len(data) > 1000
         assert f"(figures/{name})" in md
-    assert page.count('src="data:image/png;base64,') == 2
-    assert page.count("<img ") == 2
+    n_png = len(list((out / "figures").glob("*.png")))  # interval figures included
+    assert page.count('src="data:image/png;base64,') == n_png
+    assert page.count("<img ") == n_png
     assert not list(out.rglob("*.tmp"))
 
 
 def test_no_beta_plot_without_a_beta_sweep_and_no_full_success_without_tamer(tmp_path):
     build_report(synth(betas=(1.0,), techniques=("sarsa",)), MANIFEST, tmp_path)
     md = (tmp_path / "report.md").read_text()
-    assert [p.name for p in (tmp_path / "figures").glob("*.png")] == ["curves_mountain_car.png"]
+    assert [p.name for p in _figs(tmp_path / "figures")] == ["curves_mountain_car.png"]
     assert "Sensitivity" not in md and "### Full success" not in md
     assert "conditions vs baseline 'sarsa'" in md and "vs baseline 'tamer'" not in md
 
@@ -104,7 +113,7 @@ def test_two_tasks_se_band_and_trainer_robustness(tmp_path):
     frame = synth(tasks=("mountain_car", "cart_pole"), betas=(1.0,), runs=6, mistakes=(0.0, 0.3))
     build_report(frame, MANIFEST, tmp_path, band="se")
     md = (tmp_path / "report.md").read_text()
-    names = {p.name for p in (tmp_path / "figures").glob("*.png")}
+    names = {p.name for p in _figs(tmp_path / "figures")}
     assert names == {"curves_mountain_car.png", "curves_cart_pole.png",
                      "robust_trainer_mistake_prob_mountain_car.png",
                      "robust_trainer_mistake_prob_cart_pole.png"}
@@ -145,7 +154,7 @@ def test_mixed_modes_give_one_curve_figure_per_mode_and_a_cs_plot(tmp_path):
     sim = sim.assign(technique="control_sharing", mode="simultaneous", cs=sim["beta"], beta=0.0,
                      condition="cs " + sim["condition"], run_id="sim" + sim["run_id"])
     build_report(pd.concat([seq, sim]), MANIFEST, tmp_path)
-    names = {p.name for p in (tmp_path / "figures").glob("*.png")}
+    names = {p.name for p in _figs(tmp_path / "figures")}
     assert names == {"curves_mountain_car_sequential.png", "curves_mountain_car_simultaneous.png",
                      "sensitivity_cs_mountain_car.png"}
 

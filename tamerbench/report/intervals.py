@@ -173,3 +173,232 @@ def reward_bounds(task: str, variant: str) -> tuple[float, float]:
     if task == "mountain_car":
         return -cap, 0.0
     return (-1.0 if variant == "rl-library" else 0.0), cap
+
+
+# --- arms shown, figures and the report section -------------------------------------------------
+
+MAX_ROWS = 6
+LABELS = {"mean_reward": "mean reward over the run", "end_reward": "end-run reward"}
+BASE_STYLE = {"sarsa": dict(color="black", ls="--"), "tamer": dict(color="0.45", ls=":")}
+
+
+def _arm_label(c: Any, value: float | None) -> str:
+    if c.technique in ("sarsa", "tamer"):
+        return {"sarsa": "SARSA-only", "tamer": "TAMER-only"}[c.technique]
+    if c.mode == "sequential":
+        return f"{c.technique} β={value:g}"
+    return f"{c.technique} c_s={c.cs:g}, from ep. {c.train_start}"
+
+
+def display_arms(conds: list[Any]) -> list[tuple[str, str, list[tuple[str, Any]]]]:
+    """Per Ĥ source of one study and task: (source, half, [(label, condition)]).
+
+    Sequential: SARSA-only, the source's TAMER-only and each technique at its best β
+    (selected as the findings do), all on the test replicates ("test"), so the estimates
+    of the selected arms are not biased by the selection. Simultaneous: SARSA-only and every
+    condition of the source, all runs ("all"). At most MAX_ROWS arms per entry: larger
+    sets are split by technique.
+    """
+    from tamerbench.report import findings as fnd
+
+    sarsa = [c for c in conds if c.technique == "sarsa"][:1]
+    out = []
+    for source in sorted({c.source for c in conds if c.technique != "sarsa"}):
+        mine = [c for c in conds if c.source == source and c.technique != "sarsa"]
+        seq = all(c.mode == "sequential" for c in mine)
+        if seq:
+            by_tech: dict[str, list[Any]] = {}
+            for c in mine:
+                by_tech.setdefault(c.technique, []).append(c)
+            chosen = [fnd.select(cs, "fixed" if t == "tamer" else "best", "beta")
+                      for t, cs in sorted(by_tech.items(), key=lambda kv: kv[0] != "tamer")]
+            arms = [(_arm_label(c, None), c) for c in sarsa] + \
+                [(_arm_label(s.cond, s.value), s.cond) for s in chosen]
+        else:
+            arms = [(_arm_label(c, None), c) for c in sarsa + sorted(
+                mine, key=lambda c: (c.technique, c.cs, c.train_start))]
+        half = "test" if seq else "all"
+        for i in range(0, len(arms), MAX_ROWS):
+            out.append((source, half, arms[i:i + MAX_ROWS]))
+    return out
+
+
+def _new_figure(nrows: int, ncols: int, width: float, height: float,
+                left: float = 0.08) -> tuple[Any, np.ndarray]:
+    """A Figure on the Agg canvas (no pyplot) with fixed margins.
+
+    Fixed margins because constrained layout is slow; ``left`` leaves room for row labels.
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(width, height))
+    FigureCanvasAgg(fig)
+    axes = np.array(fig.subplots(nrows, ncols, squeeze=False))
+    fig.subplots_adjust(left=left, right=0.98, top=1 - 0.9 / height, bottom=1.1 / height,
+                        wspace=0.12 if left > 0.1 else 0.25)
+    return fig, axes
+
+
+def _xlim(values: list[np.ndarray], bounds: tuple[float, float]) -> tuple[float, float]:
+    allv = np.concatenate([np.asarray(v, dtype=float).ravel() for v in values])
+    allv = allv[np.isfinite(allv)]
+    lo, hi = (float(allv.min()), float(allv.max())) if allv.size else bounds
+    pad = 0.05 * (hi - lo or 1.0)
+    return max(bounds[0], lo - pad), min(bounds[1], hi + pad)
+
+
+def _color(label: str, i: int) -> dict[str, Any]:
+    import seaborn as sns
+
+    for tech, style in BASE_STYLE.items():
+        if label == {"sarsa": "SARSA-only", "tamer": "TAMER-only"}[tech]:
+            return style
+    return dict(color=sns.color_palette("colorblind", MAX_ROWS)[i % MAX_ROWS], ls="-")
+
+
+EST_STYLE = {"mean": dict(color="#0072B2", marker="o", dy=-0.27),
+             "median": dict(color="#D55E00", marker="s", dy=-0.12),
+             "iqm": dict(color="#009E73", marker="D", dy=0.03)}
+
+
+def interval_figure(arms: Mapping[str, Mapping[str, np.ndarray]], est: pd.DataFrame,
+                    bounds: tuple[float, float], title: str, rng: np.random.Generator) -> Any:
+    """Interval estimates: one panel per metric, one row per arm (at most MAX_ROWS).
+
+    Each row holds the mean, median and IQM with their CIs and, just below them, the
+    arm's per-run values as a strip. ``est``: interval_estimates rows with a ``label``
+    column; ``arms``: label -> metric -> per-run values; the x axis stays within
+    ``bounds`` (the metric's possible range).
+    """
+    labels = list(arms)
+    fig, axes = _new_figure(1, len(LABELS), 13.0, 1.9 + 0.75 * len(labels), left=0.14)
+    for ax, (metric, mlabel) in zip(axes[0], LABELS.items(), strict=True):
+        e_m = est[est.metric == metric]
+        lim = _xlim([arms[a][metric] for a in labels]
+                    + [e_m[col].to_numpy() for col in ("low", "high")], bounds)
+        for i, label in enumerate(labels):
+            x = arms[label][metric]
+            ax.scatter(x, i + 0.2 + 0.16 * rng.random(x.size), s=8, color="0.45", alpha=0.55,
+                       lw=0, label="one run" if i == 0 else None)
+            for name, st in EST_STYLE.items():
+                e = e_m[(e_m.label == label) & (e_m.estimator == name)]
+                if len(e):
+                    e = e.iloc[0]
+                    y = i + st["dy"]
+                    ax.plot([e.low, e.high], [y, y], lw=2.5, color=st["color"])
+                    ax.plot([e.estimate], [y], st["marker"], color=st["color"], ms=4.5,
+                            label=(name.upper() if name == "iqm" else name) if i == 0 else None)
+        ax.set_yticks(range(len(labels)), labels if ax is axes[0, 0] else [""] * len(labels))
+        ax.set_ylim(len(labels) - 0.5, -0.6)
+        ax.set_xlim(*lim)
+        ax.set_title(mlabel, fontsize=10)
+        ax.grid(axis="x", alpha=0.3)
+        ax.set_xlabel("reward per episode", fontsize=9)
+    handles, names = axes[0, 0].get_legend_handles_labels()
+    fig.legend(handles, names, loc="lower center", ncol=4, fontsize=8, frameon=False)
+    fig.suptitle(f"{title}: mean, median, IQM with 95% bootstrap CIs", fontsize=10)
+    return fig
+
+
+def poi_figure(mats: Mapping[str, pd.DataFrame], labels: list[str], title: str) -> Any:
+    """Heatmaps of P(row arm > column arm) per metric, each cell with its 95% CI."""
+    n = len(labels)
+    fig, axes = _new_figure(1, len(mats), 6.5 * len(mats), 2.6 + 0.75 * n, left=0.13)
+    for ax, (metric, m) in zip(axes[0], mats.items(), strict=True):
+        grid = m.pivot(index="row", columns="col", values="poi").loc[labels, labels]
+        ax.imshow(grid.to_numpy(), vmin=0, vmax=1, cmap="RdBu_r")
+        for i, a in enumerate(labels):
+            for j, b in enumerate(labels):
+                cell = m[(m.row == a) & (m.col == b)].iloc[0]
+                text = f"{cell.poi:.2f}" if i == j else \
+                    f"{cell.poi:.2f}\n[{cell.low:.2f}, {cell.high:.2f}]"
+                ax.text(j, i, text, ha="center", va="center", fontsize=7)
+        ax.set_xticks(range(n), labels, rotation=30, ha="right", fontsize=8)
+        ax.set_yticks(range(n), labels if ax is axes[0, 0] else [""] * n, fontsize=8)
+        ax.set_title(f"P(row > column), {LABELS[metric]}", fontsize=9)
+    fig.suptitle(title)
+    return fig
+
+
+def profile_figure(arms: Mapping[str, Mapping[str, np.ndarray]], bounds: tuple[float, float],
+                   title: str, rng: np.random.Generator) -> Any:
+    """Performance profiles per metric: fraction of runs above tau, one line per arm.
+
+    Each line has a 95% bootstrap band; tau spans the data within the possible range.
+    """
+    labels = list(arms)
+    fig, axes = _new_figure(1, len(LABELS), 12.0, 4.4)
+    for ax, (metric, mlabel) in zip(axes[0], LABELS.items(), strict=True):
+        lim = _xlim([arms[a][metric] for a in labels], bounds)
+        taus = np.linspace(*lim, 200)
+        for i, label in enumerate(labels):
+            x, style = arms[label][metric], _color(label, i)
+            ax.plot(taus, performance_profile(x, taus), label=label, lw=1.5, **style)
+            if x.size >= 2:
+                low, high = profile_band(x, taus, rng, 500)
+                ax.fill_between(taus, low, high, color=style["color"], alpha=0.12, lw=0)
+        ax.set(xlim=lim, ylim=(0, 1.02), xlabel=f"tau ({mlabel})",
+               ylabel="fraction of runs above tau", title=mlabel)
+        ax.legend(fontsize=8, loc="lower left")
+    fig.suptitle(title)
+    return fig
+
+
+def _fmt_iv(e: pd.Series) -> str:
+    f = ".1f" if max(abs(e.estimate), abs(e.low), abs(e.high)) >= 10 else ".3g"
+    return f"{e.estimate:{f}} [{e.low:{f}}, {e.high:{f}}]"
+
+
+def condition_table(runs: pd.DataFrame, rng: np.random.Generator) -> pd.DataFrame:
+    """Per condition (all runs): mean, median and IQM of both metrics with their CIs."""
+    est = interval_estimates(runs, ["study", "task", "condition"], rng)
+    rows = []
+    for (study, task, cond), g in est.groupby(["study", "task", "condition"], sort=True):
+        row = dict(study=study, task=task, condition=cond, runs=int(g["n"].iloc[0]))
+        for metric, mlabel in LABELS.items():
+            for name in ESTIMATORS:
+                e = g[(g.metric == metric) & (g.estimator == name)].iloc[0]
+                row[f"{name} {mlabel}"] = _fmt_iv(e)
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def add_intervals(doc: Any, runs: pd.DataFrame, rng: np.random.Generator) -> None:
+    """Add "Interval estimates" (table and, per study, task and Ĥ, three figures) to ``doc``."""
+    from tamerbench.report import findings as fnd
+    from tamerbench.report.figures import to_png
+
+    doc.heading(2, "Interval estimates (mean, median, IQM; probability of improvement; "
+                   "performance profiles)")
+    doc.para("In the manner of rliable: per condition the mean, median and interquartile "
+             "mean (IQM, mean of the middle 50% of runs) with 95% percentile bootstrap CIs "
+             f"({N_RESAMPLES} resamples of the runs, stratified by condition; display "
+             "only, not tests). The figures show, per study, task and Ĥ, SARSA-only, "
+             "TAMER-only and each technique at its best β (selected on the selection "
+             "replicates; figures use the other replicates), with every run as a dot.")
+    doc.table(condition_table(runs, rng))
+    for (study, task), conds in sorted(fnd.index(runs).items()):
+        variant = str(runs.loc[(runs["study"] == study) & (runs["task"] == task),
+                               "variant"].iloc[0])
+        bounds = reward_bounds(task, variant)
+        for source, half, arms in display_arms(conds):
+            vals = {lab: {m: c.arm(m, half)[0] for m in LABELS} for lab, c in arms}
+            frame = pd.concat([pd.DataFrame(dict(label=lab, mean_reward=v["mean_reward"],
+                                                 end_reward=v["end_reward"]))
+                               for lab, v in vals.items()], ignore_index=True)
+            est = interval_estimates(frame, ["label"], rng)
+            title = f"{study}, {task}, Ĥ {source}" + (" (test replicates)" if half == "test"
+                                                      else "")
+            slug = "_".join(x for x in (study, task, source) if x)
+            slug = "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in slug)
+            doc.figure(f"intervals_{slug}.png", to_png(interval_figure(vals, est, bounds,
+                                                                        title, rng)),
+                       f"{title}: mean, median and IQM with 95% bootstrap CIs and per-run dots")
+            mats = {m: poi_matrix({lab: v[m] for lab, v in vals.items()}, rng, 1000)
+                    for m in LABELS}
+            doc.figure(f"poi_{slug}.png", to_png(poi_figure(mats, list(vals), title)),
+                       f"{title}: probability of improvement P(row > column) with 95% CIs")
+            doc.figure(f"profiles_{slug}.png", to_png(profile_figure(vals, bounds, title,
+                                                                      rng)),
+                       f"{title}: performance profiles (fraction of runs above tau)")

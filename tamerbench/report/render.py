@@ -22,7 +22,7 @@ import numpy as np
 import pandas as pd
 
 from tamerbench.errors import UserError
-from tamerbench.report import claims, figures, stats
+from tamerbench.report import claims, families, figures, findings, intervals, stats
 
 DESCRIPTORS = ("mode", "variant", "beta", "cs", "trainer", "train_start", "train_episodes")
 BAND_LABELS = {"ci": "95% CI", "se": "±1 SE"}
@@ -342,6 +342,7 @@ def render(episodes: pd.DataFrame, manifest: Mapping[str, Any], band: str = "ci"
     doc = Doc()
     _header(doc, manifest, runs)
     _methods(doc, band, alpha)
+    findings.add_findings(doc, runs, episodes, alpha)
     for task in sorted(runs["task"].unique()):
         doc.heading(2, f"Task: {task}")
         task_runs = runs[runs["task"] == task]
@@ -352,6 +353,9 @@ def render(episodes: pd.DataFrame, manifest: Mapping[str, Any], band: str = "ci"
         _full_success(doc, task_runs, alpha)
         _sensitivity(doc, task_runs, task)
         _prior_learning(doc, episodes[episodes["task"] == task])
+    families.add_technique_comparisons(doc, runs, alpha)
+    families.add_exploratory(doc, runs, alpha)
+    intervals.add_intervals(doc, runs, rng)
     _provenance(doc, manifest)
     return doc
 
