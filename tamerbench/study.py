@@ -573,6 +573,9 @@ def describe(study: Study) -> str:
         lines.append(f"  {label:<48} {len(runs):>4} runs  <= {steps:>14,} steps")
     lines.append(f"total: {len(study.specs)} runs, at most {study.max_env_steps:,} env steps "
                  "(episodes x step cap: an upper bound; most episodes end earlier)")
+    from tamerbench.report.power import detectable_effect  # statsmodels only when describing
+    lines.append(f"detectable effect: {study.runs} runs per condition detect Cohen's d >= "
+                 f"{detectable_effect(study.runs):.2f} (two-sided t-test, alpha 0.05, 80% power)")
     return "\n".join(lines)
 
 

@@ -115,3 +115,13 @@ def test_best_beta_selection_keeps_the_false_positive_rate_at_alpha() -> None:
     assert abs(split["two"] - 0.05) < mc_error, split
     naive = _rejection_rates(n, split=False, seed=11)
     assert naive["greater"] > 0.05 + 2 * mc_error, naive
+
+
+def test_validate_prints_the_detectable_effect(tmp_path) -> None:
+    from tamerbench.study import describe, parse_study
+
+    text = '[study]\nname = "p"\nseed = 1\nruns = 12\nepisodes = 5\n\n[[conditions]]\n' \
+           'technique = "sarsa"\n'
+    out = describe(parse_study(text, tmp_path))
+    assert out.splitlines()[-1] == ("detectable effect: 12 runs per condition detect Cohen's "
+                                    "d >= 1.20 (two-sided t-test, alpha 0.05, 80% power)")
