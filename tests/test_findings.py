@@ -215,3 +215,28 @@ def test_findings_from_a_results_folder(tmp_path) -> None:
         assert len(made) == {7: 4, 8: 2, 9: 2}[number] and made["significant"].all()
         assert set(made["test"]) == {"paired t"} and (made["n_a"] == 30).all()
     assert v.loc[1, "verdict"] == "not measurable: needs sequential runs on mountain_car"
+
+
+def test_sources_name_the_model_or_the_varying_trainer_fields() -> None:
+    runs = pd.DataFrame(dict(hhat_path=["", "a/H1-100.model", "", ""],
+                             trainer=["none", "none", "typical", "typical"],
+                             mode="sequential", train_episodes=[0, 0, 10, 10],
+                             trainer_mistake=[np.nan, np.nan, 0.1, 0.2],
+                             trainer_attend=[np.nan, np.nan, 0.3, 0.3]))
+    assert list(F.sources(runs)) == ["none, 0 training episodes", "H1-100",
+                                     "typical, mistake=0.1, 10 training episodes",
+                                     "typical, mistake=0.2, 10 training episodes"]
+
+
+def test_findings_section_is_written() -> None:
+    from tamerbench.report.render import Doc
+
+    runs, episodes = paper_like()
+    doc = Doc()
+    v = F.add_findings(doc, runs, episodes, 0.05)
+    md = "\n".join(doc.md)
+    assert md.startswith("## Paper findings")
+    table = md.split("| finding | claim | verdict |")[1].split("\n\n")[0]
+    assert [line.split(" | ")[2] for line in table.strip().splitlines()[2:]] == \
+        list(v["verdict"]) == ["reproduced"] * 9
+    assert "### Contrasts behind the verdicts" in md and "Finding 9: " in md

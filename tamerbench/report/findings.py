@@ -182,11 +182,12 @@ FINDINGS: tuple[Finding, ...] = (
 def sources(runs: pd.DataFrame) -> pd.Series:
     """Per run, where its Ĥ came from: the fixed model's file stem, else the trainer.
 
-    A trainer source is the preset name, every set ``trainer_*`` value and, in sequential
-    mode, the number of training episodes (they make the frozen Ĥ). Baseline SARSA-only
-    runs get their own fields too but are never matched on them.
+    A trainer source is the preset name, the ``trainer_*`` values that differ between the
+    runs of ``runs`` and, in sequential mode, the number of training episodes (they make
+    the frozen Ĥ). Baseline SARSA-only runs get a source too but are never matched on it.
     """
-    tcols = sorted(c for c in runs.columns if c.startswith("trainer_"))
+    tcols = sorted(c for c in runs.columns if c.startswith("trainer_")
+                   and runs[c].nunique(dropna=True) > 1)
 
     def one(row: pd.Series) -> str:
         path = row.get("hhat_path")
