@@ -74,3 +74,36 @@ def test_performance_profile_by_hand() -> None:
 def test_reward_bounds() -> None:
     assert iv.reward_bounds("mountain_car", "rl-library") == (-500.0, 0.0)
     assert iv.reward_bounds("cart_pole", "rl-library") == (-1.0, 300.0)
+
+
+def test_interval_figure_stays_within_the_possible_range() -> None:
+    rng = np.random.default_rng(0)
+    arms = {"SARSA-only": {"mean_reward": np.array([-500.0, -500.0, -120.0]),
+                           "end_reward": np.array([-500.0, -110.0, -100.0])},
+            "x": {"mean_reward": np.array([-100.0, -90.0, -95.0]),
+                  "end_reward": np.array([-80.0, -85.0, -2.0])}}
+    frame = pd.concat([pd.DataFrame(dict(label=k, **v)) for k, v in arms.items()])
+    est = iv.interval_estimates(frame, ["label"], rng, n_resamples=200)
+    fig = iv.interval_figure(arms, est, (-500.0, 0.0), "t", rng)
+    for ax in fig.axes[:2]:
+        lo, hi = ax.get_xlim()
+        assert -500.0 <= lo < -490 and -100 < hi <= 0.0
+        assert len(ax.get_yticks()) == 2
+
+
+def test_display_arms_are_at_most_six_and_use_test_replicates() -> None:
+    import synth
+
+    from tamerbench.report import findings as F
+
+    runs = synth.sequential("s", "mountain_car", dict(
+        sarsa=-115.0, tamer=-101.0, reward_shaping=-110.0, q_augmentation=-108.0,
+        action_biasing=(-105.0, -96.0, -100.0), control_sharing=-100.0), 40, 1)
+    (conds,) = F.index(runs).values()
+    ((source, half, arms),) = iv.display_arms(conds)
+    assert source == "H1" and half == "test"
+    assert [lab.split(" β=")[0] for lab, _ in arms] == [
+        "SARSA-only", "TAMER-only", "action_biasing", "control_sharing", "q_augmentation",
+        "reward_shaping"]
+    assert arms[2][0] == "action_biasing β=10"  # its clear optimum (the others tie)
+    assert arms[2][1].arm("mean_reward", half)[0].size == 30

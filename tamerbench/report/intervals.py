@@ -224,7 +224,7 @@ def display_arms(conds: list[Any]) -> list[tuple[str, str, list[tuple[str, Any]]
 
 
 def _new_figure(nrows: int, ncols: int, width: float, height: float,
-                left: float = 0.08) -> tuple[Any, np.ndarray]:
+                left: float = 0.08, bottom: float = 1.1) -> tuple[Any, np.ndarray]:
     """A Figure on the Agg canvas (no pyplot) with fixed margins.
 
     Fixed margins because constrained layout is slow; ``left`` leaves room for row labels.
@@ -235,7 +235,7 @@ def _new_figure(nrows: int, ncols: int, width: float, height: float,
     fig = Figure(figsize=(width, height))
     FigureCanvasAgg(fig)
     axes = np.array(fig.subplots(nrows, ncols, squeeze=False))
-    fig.subplots_adjust(left=left, right=0.98, top=1 - 0.9 / height, bottom=1.1 / height,
+    fig.subplots_adjust(left=left, right=0.98, top=1 - 0.9 / height, bottom=bottom / height,
                         wspace=0.12 if left > 0.1 else 0.25)
     return fig, axes
 
@@ -304,7 +304,8 @@ def interval_figure(arms: Mapping[str, Mapping[str, np.ndarray]], est: pd.DataFr
 def poi_figure(mats: Mapping[str, pd.DataFrame], labels: list[str], title: str) -> Any:
     """Heatmaps of P(row arm > column arm) per metric, each cell with its 95% CI."""
     n = len(labels)
-    fig, axes = _new_figure(1, len(mats), 6.5 * len(mats), 2.6 + 0.75 * n, left=0.13)
+    fig, axes = _new_figure(1, len(mats), 7.0 * len(mats), 3.6 + 0.75 * n, left=0.17,
+                            bottom=2.4)
     for ax, (metric, m) in zip(axes[0], mats.items(), strict=True):
         grid = m.pivot(index="row", columns="col", values="poi").loc[labels, labels]
         ax.imshow(grid.to_numpy(), vmin=0, vmax=1, cmap="RdBu_r")
@@ -313,7 +314,8 @@ def poi_figure(mats: Mapping[str, pd.DataFrame], labels: list[str], title: str) 
                 cell = m[(m.row == a) & (m.col == b)].iloc[0]
                 text = f"{cell.poi:.2f}" if i == j else \
                     f"{cell.poi:.2f}\n[{cell.low:.2f}, {cell.high:.2f}]"
-                ax.text(j, i, text, ha="center", va="center", fontsize=7)
+                ax.text(j, i, text, ha="center", va="center", fontsize=7,
+                        color="white" if abs(cell.poi - 0.5) > 0.3 else "black")
         ax.set_xticks(range(n), labels, rotation=30, ha="right", fontsize=8)
         ax.set_yticks(range(n), labels if ax is axes[0, 0] else [""] * n, fontsize=8)
         ax.set_title(f"P(row > column), {LABELS[metric]}", fontsize=9)
@@ -359,7 +361,7 @@ def condition_table(runs: pd.DataFrame, rng: np.random.Generator) -> pd.DataFram
         for metric, mlabel in LABELS.items():
             for name in ESTIMATORS:
                 e = g[(g.metric == metric) & (g.estimator == name)].iloc[0]
-                row[f"{name} {mlabel}"] = _fmt_iv(e)
+                row[f"{name.upper() if name == 'iqm' else name} of {mlabel} (95% CI)"] = _fmt_iv(e)
         rows.append(row)
     return pd.DataFrame(rows)
 
