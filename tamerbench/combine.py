@@ -30,22 +30,13 @@ from tamerbench._jit import kernel, runtime
 from tamerbench.sarsa import argmax_ties, egreedy
 from tamerbench.spec import TECHNIQUES
 
-SARSA = 0
-TAMER = 1
-REWARD_SHAPING = 2
-Q_AUGMENTATION = 3
-ACTION_BIASING = 4
-CONTROL_SHARING = 5
-
-TECHNIQUE_CODES: dict[str, int] = {
-    "sarsa": SARSA,
-    "tamer": TAMER,
-    "reward_shaping": REWARD_SHAPING,
-    "q_augmentation": Q_AUGMENTATION,
-    "action_biasing": ACTION_BIASING,
-    "control_sharing": CONTROL_SHARING,
-}
-assert set(TECHNIQUE_CODES) == set(TECHNIQUES)
+TECHNIQUE_CODES: dict[str, int] = {n: i for i, n in enumerate(TECHNIQUES)}
+SARSA = TECHNIQUE_CODES["sarsa"]
+TAMER = TECHNIQUE_CODES["tamer"]
+REWARD_SHAPING = TECHNIQUE_CODES["reward_shaping"]
+Q_AUGMENTATION = TECHNIQUE_CODES["q_augmentation"]
+ACTION_BIASING = TECHNIQUE_CODES["action_biasing"]
+CONTROL_SHARING = TECHNIQUE_CODES["control_sharing"]
 
 
 # --------------------------------------------------------------------------- techniques

@@ -31,12 +31,14 @@ import numpy as np
 
 from tamerbench._jit import kernel, runtime
 from tamerbench.features import RBF, sa_value, sa_values
+from tamerbench.spec import HHAT_KINDS
 
 NONE = 0
-LINEAR = 1
-KNN = 2
-FIXED = 3
-KIND_CODES = {"linear": LINEAR, "knn": KNN, "fixed": FIXED}
+KIND_CODES = {n: i + 1 for i, n in enumerate(HHAT_KINDS)}
+"""Codes of the Ĥ kinds, numbered from 1 in the order of ``tamerbench.spec.HHAT_KINDS``."""
+LINEAR = KIND_CODES["linear"]
+KNN = KIND_CODES["knn"]
+FIXED = KIND_CODES["fixed"]
 
 # ----------------------------------------------------------------------------- linear
 
@@ -77,24 +79,34 @@ def linear_update(rbf: RBF, w: np.ndarray, action: int, idx: np.ndarray, val: np
 # ----------------------------------------------------------------------------- fixed
 
 
-def load_weights(path: str | Path, expected_len: int) -> np.ndarray:
-    """Read a frozen H-hat weight vector: a JSON array of ``expected_len`` numbers.
+def load_weights(path: str | Path, expected_len: int, max_bytes: int | None = None) -> np.ndarray:
+    """Read a frozen H-hat weight vector: a flat JSON array of ``expected_len`` numbers.
 
-    The format of ``../shared/data/knox-mc-hhat/*.model`` (3 actions x (1600 RBF weights +
-    1 bias) = 4803 floats, in the layout of :mod:`tamerbench.features`).
+    The format of the original human models (3 actions x (1600 RBF weights + 1 bias) =
+    4803 floats for mountain car, in the layout of :mod:`tamerbench.features`).
 
     Raises:
         ValueError: One line naming ``path`` and what was expected, if the file is missing
-            or unreadable, is not JSON, is not a list of finite numbers, or has the wrong length.
+            or unreadable, larger than ``max_bytes``, is not JSON, is not a flat list of
+            finite numbers, or has the wrong length.
     """
     path = Path(path)
     want = f"expected a JSON array of {expected_len} numbers"
     try:
-        data = json.loads(path.read_text())
+        if max_bytes is not None and (size := path.stat().st_size) > max_bytes:
+            raise ValueError(f"{path}: {size:,} bytes, more than the {max_bytes:,} a weight "
+                             f"file of {expected_len} numbers may take; {want}")
+        text = path.read_text()
     except OSError as exc:
         raise ValueError(f"{path}: cannot read weight file ({exc.strerror}); {want}") from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+    except UnicodeDecodeError as exc:
         raise ValueError(f"{path}: not valid JSON ({_one_line(exc)}); {want}") from None
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{path}: not valid JSON ({_one_line(exc)}); {want}") from None
+    except RecursionError:
+        raise ValueError(f"{path}: JSON nested too deeply; {want} (a flat array)") from None
     if not isinstance(data, list):
         raise ValueError(f"{path}: found a JSON {type(data).__name__}; {want}")
     if len(data) != expected_len:

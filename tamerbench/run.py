@@ -57,7 +57,7 @@ from tamerbench.sarsa import (
     td_update,
     zero_other_traces,
 )
-from tamerbench.spec import MODES, RunSpec, resolve
+from tamerbench.spec import MODES, RunSpec, has_phase1, resolve, uses_hhat
 from tamerbench.tasks import TASK_CODES, VARIANT_CODES, env_reset, env_step, task_info
 from tamerbench.trainers.build import make_trainer
 from tamerbench.trainers.core import Trainer
@@ -542,17 +542,6 @@ def _task_grid(task: str, n: int, rel_width: float, bias: float, cutoff: float) 
 def q_grid(spec: RunSpec) -> RBF:
     """The SARSA feature grid of a (resolved) spec."""
     return _grid(spec, spec.sarsa.rbf_per_dim, spec.sarsa.rel_width, spec.sarsa.bias)
-
-
-def uses_hhat(spec: RunSpec) -> bool:
-    """Whether the run has an Ĥ (every technique but SARSA-only)."""
-    return spec.technique != "sarsa"
-
-
-def has_phase1(spec: RunSpec) -> bool:
-    """Whether a sequential run starts with a training phase (learnable Ĥ, a trainer)."""
-    return (spec.mode == "sequential" and uses_hhat(spec) and spec.hhat.kind != "fixed"
-            and spec.train_episodes > 0)
 
 
 def _same_grid(spec: RunSpec, n: int, rel_width: float) -> bool:

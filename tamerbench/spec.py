@@ -1,12 +1,23 @@
-"""Frozen run specifications: everything one run needs, hashable and serialisable.
+"""Frozen run specifications and the run-parameter schema: every parameter declared once.
 
-A :class:`RunSpec` is the single input of :func:`tamerbench.run.run`. Study files
-(``tamerbench.study``) expand into RunSpecs; the dataclass fields below are also the
-schema that study files are validated against, so every field carries a docstring.
+A :class:`RunSpec` is the single input of a run. Study files (``tamerbench.study``)
+expand into RunSpecs. Each field of RunSpec and of its parameter tables is declared once,
+with :func:`param`: its type (the annotation), its allowed values or range, its default
+and where that default comes from, and a one-line meaning. Everything else is derived
+from these declarations: the study validator, the key table of docs/studies.md, the
+command line's error messages and the name tuples from which the compiled loop's integer
+codes are numbered (``TECHNIQUE_CODES = {n: i for i, n in enumerate(TECHNIQUES)}``).
 
-Fields left as ``None`` mean "the task's default" and are filled in by
-:func:`resolve`, which every consumer calls before hashing or running, so that a
-``run_id`` always names fully explicit parameters.
+Defaults come from one of four places (``source`` in the field metadata):
+
+- ``dataclass``: the value in the declaration;
+- ``task``: the task's value, declared beside the field (``task={...}``);
+- ``variant``: the (task, variant)'s value, declared beside the field (``variant={...}``);
+- ``preset``: the trainer preset's value (``tamerbench.trainers.presets``).
+
+:func:`resolve` fills in every task, variant and preset default, so a ``run_id`` always
+names fully explicit parameters. Each parameter table has one cross-field ``check``;
+:meth:`RunSpec.check` runs them all and raises :class:`ParamError` naming the key.
 """
 
 from __future__ import annotations
@@ -21,17 +32,10 @@ from typing import Any
 
 import numpy as np
 
-from tamerbench.trainers.schema import (
-    DELAYS,
-    JUDGEMENTS,
-    KNOWLEDGE,
-    NON_NEGATIVE,
-    POSITIVE,
-    PRESS_MODES,
-    PRESSES,
-    PROBABILITY,
-    Interval,
-)
+from tamerbench.ranges import INT64_MAX, Range
+from tamerbench.trainers import presets as _presets
+
+# --- names (the compiled loop numbers its codes from these tuples) ------------------------------
 
 TASKS = ("mountain_car", "cart_pole")
 VARIANTS = ("rl-library", "gym")
@@ -44,239 +48,311 @@ TECHNIQUES = (
     "control_sharing",
 )
 MODES = ("sequential", "simultaneous")
+TRACES = ("replacing", "accumulating")
+HHAT_KINDS = ("linear", "knn", "fixed")
+"""Ĥ models; the compiled loop numbers them from 1 (0 is "no Ĥ", SARSA-only)."""
+DENSITIES = ("uniform", "gamma")
+KNOWLEDGE = ("oracle", "noisy", "partial")
+"""Trainer knowledge: the oracle Q, the oracle plus smooth noise, or a partly trained Q."""
+JUDGEMENTS = ("threshold", "boltzmann")
+"""How the judged action's normalised advantage becomes approval or disapproval."""
+DELAYS = ("fixed", "uniform", "gamma", "lognormal")
+"""Families of the trainer's true reaction delay."""
+PRESS_MODES = ("separate", "combined")
+"""Multiple presses as one +/-1 event each, or as one event of value +/-presses."""
+PRESETS = ("none", *_presets.PRESETS)
+"""Every name ``trainer.preset`` accepts; "none" is a run without a trainer."""
+
+# --- limits and common ranges -----------------------------------------------------------------
+
+MAX_EPISODES = 1_000_000
+"""Most episodes of a run, and of a training phase (a run's records hold one row each)."""
+MAX_STEPS = 10_000_000
+"""Largest step cap per episode."""
+MAX_RBF = 1000
+"""Most RBF means per state dimension."""
+
+UNIT = Range(0, 1)
+NON_NEGATIVE = Range(0)
+POSITIVE = Range(0, lo_open=True)
+RBF_COUNT = Range(2, MAX_RBF)
+SEED = Range(0, INT64_MAX)
+
+MC_RBF = {"mountain_car": 40, "cart_pole": 8}
+"""Knox's RBF means per dimension, shared by SARSA's, Ĥ's and the eligibility grids."""
+MC_WIDTH = {"mountain_car": 0.08, "cart_pole": 0.13}
+"""Knox's relWidth of those grids."""
+
+SOURCES = ("dataclass", "task", "variant", "preset")
+
+
+def param(allowed: Range | tuple[str, ...] | None = None, doc: str = "", *,
+          default: Any = None, task: dict[str, Any] | None = None,
+          variant: dict[tuple[str, str], Any] | None = None, preset: bool = False) -> Any:
+    """Declare one run parameter (a dataclass field with its schema in the metadata).
+
+    Args:
+        allowed: A :class:`~tamerbench.ranges.Range` of numbers, a tuple of allowed
+            strings, or ``None`` (any value of the field's type; integers within int64).
+        doc: One-line meaning.
+        default: The dataclass default (``None`` when another source supplies it).
+        task: Default per task (source ``task``).
+        variant: Default per (task, variant) (source ``variant``).
+        preset: The trainer preset supplies the default (source ``preset``).
+    """
+    source = "task" if task else "variant" if variant else "preset" if preset else "dataclass"
+    meta = {"allowed": allowed, "doc": doc, "source": source, "task": task, "variant": variant}
+    return field(default=default, metadata=meta)
+
+
+class ParamError(ValueError):
+    """A cross-field rule broken; ``key`` is the dotted parameter path it names."""
+
+    def __init__(self, key: str, message: str) -> None:
+        super().__init__(f"{key}: {message}")
+        self.key, self.message = key, message
 
 
 @dataclass(frozen=True)
 class SarsaParams:
-    """SARSA(lambda) on linear Gaussian-RBF features (paper §2.1; REFERENCE.md).
+    """SARSA(lambda) on linear Gaussian-RBF features (paper §2.1; docs/engine.md)."""
 
-    Attributes:
-        alpha: Step size; the update is w += alpha * delta * e (not divided by feature count).
-        lam: Trace decay lambda.
-        gamma: Discount factor.
-        epsilon: Initial exploration rate of the epsilon-greedy policy.
-        epsilon_decay: Factor applied to epsilon after every episode.
-        init_weight: Initial value of every weight (pessimistic for mountain car).
-        traces: "replacing" (default) or "accumulating" eligibility traces.
-        rbf_per_dim: Number of RBF means per state dimension.
-        rel_width: Knox's relWidth; kernel width w = (hi - lo) * rel_width / (n - 1).
-        bias: Value of the per-action bias feature (0 disables it).
-        zero_other_traces: With replacing traces, also zero the traces of the other actions'
-            features of the visited state (Sutton & Barto's option for binary features). Off by
-            default: with Knox's wide RBFs it erases most of the eligibility and mountain car
-            stops learning within 200 episodes.
-        knox: Reproduce the original Java code: traces kept across episodes, greedy ties keep
-            the previous action, the bias weight starts at ``init_weight`` (else 0), and the
-            step cap ends the episode as terminal.
-        cutoff: Gaussian kernels whose value is below this are treated as zero.
-    """
+    alpha: float | None = param(POSITIVE, "Step size; the update is w += alpha * delta * e "
+                                "(not divided by feature count).",
+                                task={"mountain_car": 0.15, "cart_pole": 0.05})
+    lam: float | None = param(UNIT, "Trace decay lambda.",
+                              task={"mountain_car": 0.84, "cart_pole": 0.86})
+    gamma: float | None = param(UNIT, "Discount factor.",
+                                task={"mountain_car": 1.0, "cart_pole": 0.999})
+    epsilon: float | None = param(UNIT, "Initial exploration rate of the epsilon-greedy policy.",
+                                  task={"mountain_car": 0.00625, "cart_pole": 0.085})
+    epsilon_decay: float | None = param(UNIT, "Factor applied to epsilon after every episode.",
+                                        task={"mountain_car": 0.99, "cart_pole": 0.9995})
+    init_weight: float | None = param(None, "Initial value of every weight (pessimistic for "
+                                      "mountain car).",
+                                      task={"mountain_car": -10.0, "cart_pole": 0.0})
+    traces: str = param(TRACES, '"replacing" or "accumulating" eligibility traces.',
+                        default="replacing")
+    rbf_per_dim: int | None = param(RBF_COUNT, "Number of RBF means per state dimension.",
+                                    task=MC_RBF)
+    rel_width: float | None = param(POSITIVE, "Knox's relWidth; kernel width w = (hi - lo) * "
+                                    "rel_width / (n - 1).", task=MC_WIDTH)
+    bias: float = param(None, "Value of the per-action bias feature (0 disables it).",
+                        default=0.1)
+    zero_other_traces: bool = param(None, "With replacing traces, also zero the traces of the "
+                                    "other actions' features of the visited state (off: with "
+                                    "Knox's wide RBFs it erases most of the eligibility).",
+                                    default=False)
+    knox: bool = param(None, "Reproduce the original Java code: traces kept across episodes, "
+                       "greedy ties keep the previous action, the bias weight starts at "
+                       "init_weight, and the step cap is terminal.", default=False)
+    cutoff: float = param(Range(0, 1, lo_open=True, hi_open=True),
+                          "Gaussian kernels whose value is below this are treated as zero.",
+                          default=1e-6)
 
-    alpha: float | None = None
-    lam: float | None = None
-    gamma: float | None = None
-    epsilon: float | None = None
-    epsilon_decay: float | None = None
-    init_weight: float | None = None
-    traces: str = "replacing"
-    rbf_per_dim: int | None = None
-    rel_width: float | None = None
-    bias: float = 0.1
-    zero_other_traces: bool = False
-    knox: bool = False
-    cutoff: float = 1e-6
+    def check(self) -> None:
+        """No cross-field rule: every SARSA parameter is valid on its own."""
 
 
 @dataclass(frozen=True)
 class HhatParams:
-    """The model of human reward, H-hat (paper §2.2).
+    """The model of human reward, H-hat (paper §2.2)."""
 
-    Attributes:
-        kind: "linear" (gradient descent on RBF state-action features), "knn" (per-action
-            k-NN, k = max(1, floor(sqrt(N)))), or "fixed" (frozen weights loaded from ``path``).
-        lr: Learning rate of the linear model.
-        init_weight: Initial weight of the linear model.
-        path: JSON weight file for ``kind = "fixed"`` (relative to the study file).
-        rbf_per_dim: RBF means per dimension of the linear model (task default if unset).
-        rel_width: relWidth of the linear model's RBFs (task default if unset).
-    """
+    kind: str = param(HHAT_KINDS, '"linear" (gradient descent on RBF state-action features), '
+                      '"knn" (per-action k-NN, k = max(1, floor(sqrt(N)))) or "fixed" (frozen '
+                      "weights read from path).", default="linear")
+    lr: float = param(NON_NEGATIVE, "Learning rate of the linear model.", default=0.001)
+    init_weight: float = param(None, "Initial weight of the linear model.", default=0.0)
+    path: str = param(None, 'JSON weight file of kind = "fixed", relative to the study file.',
+                      default="")
+    rbf_per_dim: int | None = param(RBF_COUNT, "RBF means per dimension of the linear model.",
+                                    task=MC_RBF)
+    rel_width: float | None = param(POSITIVE, "relWidth of the linear model's RBFs.",
+                                    task=MC_WIDTH)
 
-    kind: str = "linear"
-    lr: float = 0.001
-    init_weight: float = 0.0
-    path: str = ""
-    rbf_per_dim: int | None = None
-    rel_width: float | None = None
+    def check(self) -> None:
+        """No rule of its own; whether a fixed Ĥ needs a file depends on the technique."""
 
 
 @dataclass(frozen=True)
 class CreditParams:
-    """TAMER credit assignment on the simulated clock (paper §2.2 and footnote 5).
+    """TAMER credit assignment on the simulated clock (paper §2.2 and footnote 5)."""
 
-    Attributes:
-        step_seconds: Simulated duration of one environment step.
-        density: Assumed delay density, "uniform" or "gamma".
-        lo: Lower bound of the uniform density (seconds).
-        hi: Upper bound of the uniform density (seconds).
-        shape: Shape k of the gamma density.
-        scale: Scale theta of the gamma density (seconds).
-        extrapolate: Divide a step's label by its received credit once that exceeds 0.5.
-    """
+    step_seconds: float = param(POSITIVE, "Simulated duration of one environment step.",
+                                default=0.2)
+    density: str = param(DENSITIES, 'Assumed delay density, "uniform" or "gamma".',
+                         default="uniform")
+    lo: float = param(NON_NEGATIVE, "Lower bound of the uniform density (seconds).",
+                      default=0.2)
+    hi: float = param(POSITIVE, "Upper bound of the uniform density (seconds).", default=0.8)
+    shape: float = param(POSITIVE, "Shape k of the gamma density.", default=2.0)
+    scale: float = param(POSITIVE, "Scale theta of the gamma density (seconds).", default=0.2)
+    extrapolate: bool = param(None, "Divide a step's label by its received credit once that "
+                              "exceeds 0.5.", default=True)
 
-    step_seconds: float = 0.2
-    density: str = "uniform"
-    lo: float = 0.2
-    hi: float = 0.8
-    shape: float = 2.0
-    scale: float = 0.2
-    extrapolate: bool = True
-
-
-def _choice(names: tuple[str, ...]) -> Any:
-    """A preset-resolved string field restricted to ``names``."""
-    return field(default=None, metadata={"choices": names})
+    def check(self) -> None:
+        """A uniform density needs ``lo < hi``."""
+        if self.density == "uniform" and self.lo >= self.hi:
+            raise ParamError("lo", f"uniform delay density needs lo < hi, got [{self.lo}, "
+                                   f"{self.hi}]")
 
 
-def _ranged(interval: Interval) -> Any:
-    """A preset-resolved number field restricted to ``interval``."""
-    return field(default=None, metadata={"range": interval})
+def _trainer(allowed: Range | tuple[str, ...] | None, doc: str) -> Any:
+    """A trainer-model parameter whose default is the preset's."""
+    return param(allowed, doc, preset=True)
 
 
 @dataclass(frozen=True)
 class TrainerParams:
     """A simulated trainer (docs/trainers.md). Unset (``None``) fields take the preset's value.
 
-    Attributes:
-        preset: Named parameter set ("none": no trainer); the other fields override it.
-        knowledge: "oracle" (the oracle Q), "noisy" (oracle + smooth noise) or "partial"
-            (Q of SARSA(lambda) stopped after ``partial_episodes`` episodes).
-        noise: Noise std as a multiple of the oracle's mean advantage spread (noisy knowledge).
-        noise_smooth: Noise correlation length: Gaussian sigma as a fraction of each state
-            dimension's range.
-        partial_episodes: SARSA(lambda) episodes behind partial knowledge.
-        knowledge_seed: Seed of the knowledge noise / partial run (unset: from the run seed).
-        judgement: "threshold" or "boltzmann" (logistic in the normalised advantage).
-        tolerance: Approve when the normalised advantage z = (Q(s,a) - max Q) / spread is
-            at least -tolerance.
-        band: Threshold judgement: silence when -tolerance - band <= z < -tolerance.
-        temperature: Boltzmann: P(approve) = 1 / (1 + exp(-(z + tolerance) / temperature)).
-        bias: Added to z before judging (positive values approve more).
-        mistake: Probability of flipping the sign of a judgement (Griffith's 1 - C).
-        drop_negative: Probability of withholding a disapproval (positivity bias).
-        max_presses: Most presses per judgement (intensity 1-3).
-        press2: Relative margin from the threshold at which a judgement gets 2 presses.
-        press3: Relative margin from the threshold at which a judgement gets 3 presses.
-        press_mode: "separate" (one +/-1 event per press) or "combined" (one +/-n event).
-        delay: True reaction delay: "fixed", "uniform", "gamma" or "lognormal".
-        delay_seconds: Fixed delay (seconds).
-        delay_lo: Uniform delay lower bound (seconds).
-        delay_hi: Uniform delay upper bound (seconds).
-        delay_shape: Gamma delay shape k.
-        delay_scale: Gamma delay scale theta (seconds).
-        delay_median: Lognormal delay median (seconds).
-        delay_sigma: Lognormal delay sigma (std of the log delay).
-        attend: Probability of judging a step at all (before fatigue).
-        min_gap: Least time between presses (seconds); a judgement that would press
-            sooner after the latest scheduled press is dropped.
-        fatigue_seconds: Feedback probability is multiplied by exp(-active / fatigue_seconds),
-            active = simulated seconds trained so far (0: no fatigue).
-        duty_on: On/off duty cycle: active for duty_on seconds of every duty_on + duty_off
-            on the simulated clock (0: always on).
-        duty_off: Off part of the duty cycle (seconds).
-        log: Reward log to replay (preset "replay"): CSV or JSONL, relative to the study file.
+    :meth:`resolved` fills them in; a resolved trainer of a preset other than "none" has
+    every field set, which is what a run records and hashes.
     """
 
-    preset: str = "none"
-    knowledge: str | None = _choice(KNOWLEDGE)
-    noise: float | None = _ranged(NON_NEGATIVE)
-    noise_smooth: float | None = _ranged(NON_NEGATIVE)
-    partial_episodes: int | None = _ranged(NON_NEGATIVE)
-    knowledge_seed: int | None = _ranged(Interval(0, 2**63 - 1))
-    judgement: str | None = _choice(JUDGEMENTS)
-    tolerance: float | None = _ranged(PROBABILITY)
-    band: float | None = _ranged(PROBABILITY)
-    temperature: float | None = _ranged(NON_NEGATIVE)
-    bias: float | None = _ranged(Interval(-1, 1))
-    mistake: float | None = _ranged(PROBABILITY)
-    drop_negative: float | None = _ranged(PROBABILITY)
-    max_presses: int | None = _ranged(PRESSES)
-    press2: float | None = _ranged(PROBABILITY)
-    press3: float | None = _ranged(PROBABILITY)
-    press_mode: str | None = _choice(PRESS_MODES)
-    delay: str | None = _choice(DELAYS)
-    delay_seconds: float | None = _ranged(NON_NEGATIVE)
-    delay_lo: float | None = _ranged(NON_NEGATIVE)
-    delay_hi: float | None = _ranged(NON_NEGATIVE)
-    delay_shape: float | None = _ranged(POSITIVE)
-    delay_scale: float | None = _ranged(POSITIVE)
-    delay_median: float | None = _ranged(POSITIVE)
-    delay_sigma: float | None = _ranged(NON_NEGATIVE)
-    attend: float | None = _ranged(PROBABILITY)
-    min_gap: float | None = _ranged(NON_NEGATIVE)
-    fatigue_seconds: float | None = _ranged(NON_NEGATIVE)
-    duty_on: float | None = _ranged(NON_NEGATIVE)
-    duty_off: float | None = _ranged(NON_NEGATIVE)
-    log: str | None = None
+    preset: str = param(PRESETS, 'Named parameter set ("none": no trainer); the other fields '
+                        "override it.", default="none")
+    knowledge: str | None = _trainer(KNOWLEDGE, '"oracle" (the oracle Q), "noisy" (oracle + '
+                                     'smooth noise) or "partial" (Q of SARSA(lambda) stopped '
+                                     "after partial_episodes episodes).")
+    noise: float | None = _trainer(NON_NEGATIVE, "Noise std as a multiple of the oracle's mean "
+                                   "advantage spread (noisy knowledge).")
+    noise_smooth: float | None = _trainer(NON_NEGATIVE, "Noise correlation length: Gaussian "
+                                          "sigma as a fraction of each state dimension's range.")
+    partial_episodes: int | None = _trainer(Range(0, MAX_EPISODES),
+                                            "SARSA(lambda) episodes behind partial knowledge.")
+    knowledge_seed: int | None = _trainer(SEED, "Seed of the knowledge noise / partial run "
+                                          "(unset: from the run seed).")
+    judgement: str | None = _trainer(JUDGEMENTS, '"threshold" or "boltzmann" (logistic in the '
+                                     "normalised advantage).")
+    tolerance: float | None = _trainer(UNIT, "Approve when the normalised advantage z = (Q(s,a) "
+                                       "- max Q) / spread is at least -tolerance.")
+    band: float | None = _trainer(UNIT, "Threshold judgement: silence when -tolerance - band "
+                                  "<= z < -tolerance.")
+    temperature: float | None = _trainer(NON_NEGATIVE, "Boltzmann: P(approve) = 1 / (1 + "
+                                         "exp(-(z + tolerance) / temperature)).")
+    bias: float | None = _trainer(Range(-1, 1), "Added to z before judging (positive values "
+                                  "approve more).")
+    mistake: float | None = _trainer(UNIT, "Probability of flipping the sign of a judgement "
+                                     "(Griffith's 1 - C).")
+    drop_negative: float | None = _trainer(UNIT, "Probability of withholding a disapproval "
+                                           "(positivity bias).")
+    max_presses: int | None = _trainer(Range(1, 3), "Most presses per judgement (intensity "
+                                       "1-3).")
+    press2: float | None = _trainer(UNIT, "Relative margin from the threshold at which a "
+                                    "judgement gets 2 presses.")
+    press3: float | None = _trainer(UNIT, "Relative margin from the threshold at which a "
+                                    "judgement gets 3 presses.")
+    press_mode: str | None = _trainer(PRESS_MODES, '"separate" (one +/-1 event per press) or '
+                                      '"combined" (one +/-n event).')
+    delay: str | None = _trainer(DELAYS, 'True reaction delay: "fixed", "uniform", "gamma" or '
+                                 '"lognormal".')
+    delay_seconds: float | None = _trainer(NON_NEGATIVE, "Fixed delay (seconds).")
+    delay_lo: float | None = _trainer(NON_NEGATIVE, "Uniform delay lower bound (seconds).")
+    delay_hi: float | None = _trainer(NON_NEGATIVE, "Uniform delay upper bound (seconds).")
+    delay_shape: float | None = _trainer(POSITIVE, "Gamma delay shape k.")
+    delay_scale: float | None = _trainer(POSITIVE, "Gamma delay scale theta (seconds).")
+    delay_median: float | None = _trainer(POSITIVE, "Lognormal delay median (seconds).")
+    delay_sigma: float | None = _trainer(NON_NEGATIVE, "Lognormal delay sigma (std of the log "
+                                         "delay).")
+    attend: float | None = _trainer(UNIT, "Probability of judging a step at all (before "
+                                    "fatigue).")
+    min_gap: float | None = _trainer(NON_NEGATIVE, "Least time between presses (seconds); a "
+                                     "judgement that would press sooner is dropped.")
+    fatigue_seconds: float | None = _trainer(NON_NEGATIVE, "Feedback probability is multiplied "
+                                             "by exp(-active / fatigue_seconds) (0: no fatigue).")
+    duty_on: float | None = _trainer(NON_NEGATIVE, "Active for duty_on seconds of every duty_on "
+                                     "+ duty_off on the simulated clock (0: always on).")
+    duty_off: float | None = _trainer(NON_NEGATIVE, "Off part of the duty cycle (seconds).")
+    log: str | None = _trainer(None, 'Reward log to replay (preset "replay"): CSV or JSONL, '
+                               "relative to the study file.")
+
+    def resolved(self) -> TrainerParams:
+        """Every unset field filled in from the preset ("none" is returned unchanged).
+
+        Raises:
+            ParamError: Unknown preset.
+        """
+        if self.preset == "none":
+            return self
+        if self.preset not in _presets.PRESETS:
+            raise ParamError("preset", f"unknown preset {self.preset!r}; allowed: "
+                                       f"{', '.join(PRESETS)}")
+        values = dict(_presets.BASE, **_presets.PRESETS[self.preset])
+        return _fill(self, values)
+
+    def check(self) -> None:
+        """Cross-field rules of a resolved trainer (see :meth:`resolved`)."""
+        if self.preset == "none":
+            return
+        if self.delay == "uniform" and self.delay_lo > self.delay_hi:
+            raise ParamError("delay_lo", f"uniform delay needs delay_lo <= delay_hi, got "
+                                         f"[{self.delay_lo}, {self.delay_hi}]")
+        if self.press2 > self.press3:
+            raise ParamError("press2", f"need press2 <= press3, got {self.press2} > "
+                                       f"{self.press3}")
+        if self.preset == "replay" and not self.log:
+            raise ParamError("log", 'preset "replay" needs a log file (CSV or JSONL)')
+        if self.preset == "knox-handcoded" and self.delay != "fixed":
+            raise ParamError("delay", f'preset "knox-handcoded" has a fixed delay; got delay '
+                                      f"{self.delay!r}")
 
 
 @dataclass(frozen=True)
 class EligibilityParams:
-    """The eligibility module that sets beta in simultaneous mode (paper §4.1).
+    """The eligibility module that sets beta in simultaneous mode (paper §4.1)."""
 
-    Attributes:
-        a: Accumulation factor: e <- min(1, e + a * f_n) on trained steps.
-        step_decay: Per-step decay of e on steps without training.
-        episode_decay: Extra decay of e at the end of every episode.
-        rbf_per_dim: RBF means per dimension of the module's features (task default if unset).
-        rel_width: relWidth of the module's features (task default if unset).
-    """
+    a: float = param(NON_NEGATIVE, "Accumulation factor: e <- min(1, e + a * f_n) on trained "
+                     "steps.", default=0.2)
+    step_decay: float | None = param(UNIT, "Per-step decay of e on steps without training.",
+                                     task={"mountain_car": 0.9998, "cart_pole": 0.99996})
+    episode_decay: float | None = param(UNIT, "Extra decay of e at the end of every episode.",
+                                        task={"mountain_car": 1.0, "cart_pole": 0.98})
+    rbf_per_dim: int | None = param(RBF_COUNT, "RBF means per dimension of the module's "
+                                    "features.", task=MC_RBF)
+    rel_width: float | None = param(POSITIVE, "relWidth of the module's features.",
+                                    task=MC_WIDTH)
 
-    a: float = 0.2
-    step_decay: float | None = None
-    episode_decay: float | None = None
-    rbf_per_dim: int | None = None
-    rel_width: float | None = None
+    def check(self) -> None:
+        """No cross-field rule: every eligibility parameter is valid on its own."""
 
 
 @dataclass(frozen=True)
 class RunSpec:
     """One run: a task, a technique, its parameters and a seed.
 
-    Attributes:
-        task: "mountain_car" or "cart_pole".
-        variant: "rl-library" (Knox's environment copy) or "gym" (gymnasium-identical).
-        technique: One of TECHNIQUES.
-        mode: "sequential" or "simultaneous" (paper §3 and §4).
-        episodes: Counted episodes of the run.
-        seed: Root seed of the study.
-        replicate: Replicate index; seeds derive from (seed, replicate) via SeedSequence,
-            so replicate r of every condition shares its environment stream.
-        max_steps: Step cap per episode (the variant's default if unset).
-        cap_terminal: Whether reaching the cap is terminal (variant default if unset).
-        beta: Combination parameter beta (sequential: beta0 of the annealing schedule).
-        beta_decay: Sequential annealing factor d in beta0 * d**episode (task default if unset).
-        cs: Eligibility scale c_s (simultaneous mode).
-        train_start: First training episode (1-based) in simultaneous mode.
-        train_episodes: Training episodes: simultaneous window length, or sequential phase 1.
-        study: Name of the study the run belongs to.
-        condition: Readable condition label.
+    Seeds derive from ``(seed, replicate)`` via SeedSequence, so replicate r of every
+    condition shares its environment stream (common random numbers).
     """
 
-    task: str = "mountain_car"
-    variant: str = "rl-library"
-    technique: str = "sarsa"
-    mode: str = "sequential"
-    episodes: int = 500
-    seed: int = 0
-    replicate: int = 0
-    max_steps: int | None = None
-    cap_terminal: bool | None = None
-    beta: float = 0.0
-    beta_decay: float | None = None
-    cs: float = 0.0
-    train_start: int = 1
-    train_episodes: int = 0
-    study: str = ""
-    condition: str = ""
+    task: str = param(TASKS, "The task.", default="mountain_car")
+    variant: str = param(VARIANTS, '"rl-library" (Knox\'s environment copy) or "gym" '
+                         "(gymnasium-identical).", default="rl-library")
+    technique: str = param(TECHNIQUES, "How Ĥ is combined with SARSA (paper §3.1).",
+                           default="sarsa")
+    mode: str = param(MODES, '"sequential" or "simultaneous" (paper §3 and §4).',
+                      default="sequential")
+    episodes: int = param(Range(1, MAX_EPISODES), "Counted episodes of the run.", default=500)
+    seed: int = param(SEED, "Root seed of the study.", default=0)
+    replicate: int = param(Range(0, INT64_MAX), "Replicate index.", default=0)
+    max_steps: int | None = param(Range(1, MAX_STEPS), "Step cap per episode.", variant={
+        ("mountain_car", "rl-library"): 500, ("mountain_car", "gym"): 200,
+        ("cart_pole", "rl-library"): 300, ("cart_pole", "gym"): 500})
+    cap_terminal: bool | None = param(None, "Whether reaching the cap is terminal (always under "
+                                      "sarsa.knox).", variant={
+        ("mountain_car", "rl-library"): True, ("mountain_car", "gym"): False,
+        ("cart_pole", "rl-library"): True, ("cart_pole", "gym"): False})
+    beta: float = param(NON_NEGATIVE, "Combination parameter beta (sequential: beta0 of the "
+                        "annealing schedule).", default=0.0)
+    beta_decay: float | None = param(UNIT, "Sequential annealing factor d in beta0 * "
+                                     "d**episode.", task={"mountain_car": 0.98, "cart_pole": 0.97})
+    cs: float = param(NON_NEGATIVE, "Eligibility scale c_s (simultaneous mode).", default=0.0)
+    train_start: int = param(Range(1, MAX_EPISODES), "First training episode (1-based) in "
+                             "simultaneous mode.", default=1)
+    train_episodes: int = param(Range(0, MAX_EPISODES), "Training episodes: simultaneous "
+                                "window length, or sequential phase 1.", default=0)
+    study: str = param(None, "Name of the study the run belongs to.", default="")
+    condition: str = param(None, "Readable condition label.", default="")
     sarsa: SarsaParams = field(default_factory=SarsaParams)
     hhat: HhatParams = field(default_factory=HhatParams)
     credit: CreditParams = field(default_factory=CreditParams)
@@ -287,12 +363,14 @@ class RunSpec:
     def run_id(self) -> str:
         """Stable 16-hex-digit hash of the fully resolved spec.
 
-        A fixed Ĥ enters by the SHA-256 of its file's content, not by its path, so the
-        same study gives the same run ids in any checkout or on any cluster node.
+        A fixed Ĥ and a replay log enter by the SHA-256 of their file's content, not by
+        their path, so the same study gives the same run ids in any checkout or on any node.
         """
         data = to_dict(resolve(self))
         if data["hhat"]["path"]:
             data["hhat"]["path"] = _file_digest(data["hhat"]["path"])
+        if data["trainer"]["log"]:
+            data["trainer"]["log"] = _file_digest(data["trainer"]["log"])
         text = json.dumps(data, sort_keys=True, separators=(",", ":"))
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
@@ -304,6 +382,52 @@ class RunSpec:
     def run_seed(self) -> int:
         """A 32-bit integer that identifies the run's random streams (the ``seed`` column)."""
         return int(self.seed_sequence().generate_state(1)[0])
+
+    def check(self) -> None:
+        """Every table's cross-field rules and the whole-run rules, on a resolved spec.
+
+        Raises:
+            ParamError: ``key`` is the dotted path of the parameter the rule names.
+        """
+        for name in TABLES:
+            try:
+                getattr(self, name).check()
+            except ParamError as exc:
+                raise ParamError(f"{name}.{exc.key}", exc.message) from None
+        end = self.train_start + self.train_episodes - 1
+        if self.mode == "simultaneous" and end > self.episodes:
+            raise ParamError("train_start", f"training window {self.train_start}..{end} "
+                             f"(train_episodes {self.train_episodes}) ends after the last "
+                             f"episode {self.episodes}; need train_start + train_episodes - 1 "
+                             "<= study.episodes")
+        if uses_hhat(self) and self.hhat.kind == "fixed" and not self.hhat.path:
+            raise ParamError("hhat.path", 'hhat.kind = "fixed" needs hhat.path, a weight file')
+
+
+TABLES: dict[str, type] = {"sarsa": SarsaParams, "hhat": HhatParams, "credit": CreditParams,
+                           "trainer": TrainerParams, "eligibility": EligibilityParams}
+"""The nested parameter tables of a RunSpec: field name -> dataclass."""
+
+
+def uses_hhat(spec: RunSpec) -> bool:
+    """Whether the run has an Ĥ (every technique but SARSA-only)."""
+    return spec.technique != "sarsa"
+
+
+def has_phase1(spec: RunSpec) -> bool:
+    """Whether a sequential run starts with a training phase (a learnable Ĥ is trained)."""
+    return (spec.mode == "sequential" and uses_hhat(spec) and spec.hhat.kind != "fixed"
+            and spec.train_episodes > 0)
+
+
+def max_env_steps(spec: RunSpec) -> int:
+    """Upper bound on a run's environment steps: (episodes + phase-1 episodes) * step cap.
+
+    Episodes usually end before the cap, so this over-estimates.
+    """
+    spec = resolve(spec)
+    phase1 = spec.train_episodes if has_phase1(spec) else 0
+    return (spec.episodes + phase1) * int(spec.max_steps or 0)
 
 
 def _file_digest(path: str) -> str:
@@ -324,29 +448,25 @@ def _digest_of(path: str, mtime_ns: int, size: int) -> str:
         return path
 
 
+def _defaults(cls: type, key: str, select: Any) -> dict[str, Any]:
+    """The declared ``task`` or ``variant`` defaults of a dataclass for one task/variant."""
+    return {f.name: f.metadata[key][select] for f in dataclasses.fields(cls)
+            if f.metadata.get(key)}
+
+
 TASK_DEFAULTS: dict[str, dict[str, Any]] = {
-    "mountain_car": {
-        "sarsa": dict(alpha=0.15, lam=0.84, gamma=1.0, epsilon=0.00625, epsilon_decay=0.99,
-                      init_weight=-10.0, rbf_per_dim=40, rel_width=0.08),
-        "hhat": dict(rbf_per_dim=40, rel_width=0.08),
-        "eligibility": dict(step_decay=0.9998, episode_decay=1.0, rbf_per_dim=40, rel_width=0.08),
-        "beta_decay": 0.98,
-    },
-    "cart_pole": {
-        "sarsa": dict(alpha=0.05, lam=0.86, gamma=0.999, epsilon=0.085, epsilon_decay=0.9995,
-                      init_weight=0.0, rbf_per_dim=8, rel_width=0.13),
-        "hhat": dict(rbf_per_dim=8, rel_width=0.13),
-        "eligibility": dict(step_decay=0.99996, episode_decay=0.98, rbf_per_dim=8, rel_width=0.13),
-        "beta_decay": 0.97,
-    },
+    task: {"beta_decay": _defaults(RunSpec, "task", task)["beta_decay"],
+           **{name: _defaults(cls, "task", task) for name, cls in TABLES.items()
+              if _defaults(cls, "task", task)}}
+    for task in TASKS
 }
+"""Task defaults, derived from the declarations (``{"sarsa": {...}, "beta_decay": ...}``)."""
 
 VARIANT_DEFAULTS: dict[tuple[str, str], dict[str, Any]] = {
-    ("mountain_car", "rl-library"): dict(max_steps=500, cap_terminal=True),
-    ("mountain_car", "gym"): dict(max_steps=200, cap_terminal=False),
-    ("cart_pole", "rl-library"): dict(max_steps=300, cap_terminal=True),
-    ("cart_pole", "gym"): dict(max_steps=500, cap_terminal=False),
+    (task, variant): _defaults(RunSpec, "variant", (task, variant))
+    for task in TASKS for variant in VARIANTS
 }
+"""Variant defaults (``max_steps``, ``cap_terminal``), derived from the declarations."""
 
 
 def _fill(obj: Any, defaults: dict[str, Any]) -> Any:
@@ -356,23 +476,21 @@ def _fill(obj: Any, defaults: dict[str, Any]) -> Any:
 
 
 def resolve(spec: RunSpec) -> RunSpec:
-    """Return ``spec`` with every task- or variant-dependent default made explicit."""
-    if spec.task not in TASK_DEFAULTS:
+    """Return ``spec`` with every task, variant and trainer-preset default made explicit."""
+    if spec.task not in TASKS:
         raise ValueError(f"task: unknown task {spec.task!r}; allowed: {', '.join(TASKS)}")
     if spec.variant not in VARIANTS:
         allowed = ", ".join(VARIANTS)
         raise ValueError(f"variant: unknown variant {spec.variant!r}; allowed: {allowed}")
-    td = TASK_DEFAULTS[spec.task]
-    top = dict(VARIANT_DEFAULTS[(spec.task, spec.variant)], beta_decay=td["beta_decay"])
+    top = dict(VARIANT_DEFAULTS[(spec.task, spec.variant)],
+               beta_decay=TASK_DEFAULTS[spec.task]["beta_decay"])
     if spec.sarsa.knox:
         top["cap_terminal"] = True
     spec = _fill(spec, top)
-    return replace(
-        spec,
-        sarsa=_fill(spec.sarsa, td["sarsa"]),
-        hhat=_fill(spec.hhat, td["hhat"]),
-        eligibility=_fill(spec.eligibility, td["eligibility"]),
-    )
+    tables = {name: _fill(getattr(spec, name), TASK_DEFAULTS[spec.task].get(name, {}))
+              for name in TABLES}
+    tables["trainer"] = tables["trainer"].resolved()
+    return replace(spec, **tables)
 
 
 def to_dict(spec: RunSpec) -> dict[str, Any]:
@@ -383,8 +501,7 @@ def to_dict(spec: RunSpec) -> dict[str, Any]:
 def from_dict(data: dict[str, Any]) -> RunSpec:
     """Inverse of :func:`to_dict`."""
     kwargs = dict(data)
-    for name, cls in (("sarsa", SarsaParams), ("hhat", HhatParams), ("credit", CreditParams),
-                      ("trainer", TrainerParams), ("eligibility", EligibilityParams)):
+    for name, cls in TABLES.items():
         if name in kwargs and isinstance(kwargs[name], dict):
             kwargs[name] = cls(**kwargs[name])
     return RunSpec(**kwargs)

@@ -1,29 +1,33 @@
-"""Study files: schema, validation and expansion into RunSpecs.
+"""Study files: validation and expansion into RunSpecs (format: docs/studies.md).
 
-A study file (TOML) is the whole specification of an experiment (docs/studies.md):
+A study file (TOML) is the whole specification of an experiment:
 
-- ``[study]``: ``name, description, seed, runs, episodes``;
-- ``[defaults]``: run fields shared by every condition (nested tables ``sarsa``, ``hhat``,
-  ``credit``, ``trainer``, ``eligibility``);
-- ``[grid]``: axes as lists; their cartesian product gives one condition per combination;
-- ``[[conditions]]``: explicit extra conditions, each a table of overrides of ``[defaults]``
-  and an optional ``label``.
+- ``[study]``: ``name, description, seed, runs, episodes`` (the fields of :class:`Header`);
+- ``[defaults]``: run parameters shared by every condition;
+- ``[[grid]]`` (or one ``[grid]``): axes as lists, or as tables of named values
+  (``hhat.path = {H1 = "...", H2 = "..."}``); each grid's cartesian product over the
+  defaults gives one condition per combination; ``[[grid.linked]]`` groups axes that vary
+  together;
+- ``[cross]``: axes crossed with every grid (for example the list of Ĥ models);
+- ``[[conditions]]``: explicit single conditions, overrides of ``[defaults]``.
 
-The schema is the :class:`tamerbench.spec.RunSpec` dataclass itself: the settable keys,
-their types and defaults come from its fields (and those of its nested parameter
-dataclasses); :data:`CHOICES` and :data:`RANGES` add the allowed values. Every key is
-checked before anything runs; a mistake raises :class:`~tamerbench.errors.UserError`
-whose one-line message names the file, the key path and what is allowed.
+The schema is :mod:`tamerbench.spec`: the settable keys, their types, allowed values,
+defaults and meanings are read from the field declarations there. Every key, every
+cross-field rule, every weight file and replay log is checked before anything runs; a
+mistake raises :class:`~tamerbench.errors.UserError` whose one-line message names the
+file, the key path and what is allowed. Validation never builds every run: a study holds
+one RunSpec per condition and counts replicates.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import difflib
+import functools
 import hashlib
-import inspect
 import itertools
 import math
+import os
 import re
 import tomllib
 import typing
@@ -34,134 +38,85 @@ from typing import Any, NamedTuple
 
 from tamerbench import spec as specs
 from tamerbench.errors import UserError
-from tamerbench.ranges import Range
-from tamerbench.spec import RunSpec, resolve
+from tamerbench.ranges import INT64_MAX, INT64_MIN, Range
+from tamerbench.spec import ParamError, RunSpec, max_env_steps, param, resolve
 
-UNIT = Range(0, 1)
-NON_NEGATIVE = Range(0)
-POSITIVE = Range(0, lo_open=True)
-RBF_COUNT = Range(2)
-
-#: Allowed values of the string fields (keyed by dotted field path). A field may also
-#: declare ``dataclasses.field(metadata={"choices": (...)})``; ``trainer.preset`` is read
-#: from :data:`tamerbench.trainers.PRESET_NAMES` at validation time.
-CHOICES: dict[str, tuple[str, ...]] = {
-    "task": specs.TASKS,
-    "variant": specs.VARIANTS,
-    "technique": specs.TECHNIQUES,
-    "mode": specs.MODES,
-    "sarsa.traces": ("replacing", "accumulating"),
-    "hhat.kind": ("linear", "knn", "fixed"),
-    "credit.density": ("uniform", "gamma"),
-}
-
-#: Allowed intervals of numeric fields. A field may also declare
-#: ``dataclasses.field(metadata={"range": Range(...)})``. Unlisted numbers are unbounded.
-RANGES: dict[str, Range] = {
-    "max_steps": Range(1),
-    "beta": NON_NEGATIVE,
-    "beta_decay": UNIT,
-    "cs": NON_NEGATIVE,
-    "train_start": Range(1),
-    "train_episodes": NON_NEGATIVE,
-    "sarsa.alpha": POSITIVE,
-    "sarsa.lam": UNIT,
-    "sarsa.gamma": UNIT,
-    "sarsa.epsilon": UNIT,
-    "sarsa.epsilon_decay": UNIT,
-    "sarsa.rbf_per_dim": RBF_COUNT,
-    "sarsa.rel_width": POSITIVE,
-    "sarsa.cutoff": Range(0, 1, hi_open=True),
-    "hhat.lr": NON_NEGATIVE,
-    "hhat.rbf_per_dim": RBF_COUNT,
-    "hhat.rel_width": POSITIVE,
-    "credit.step_seconds": POSITIVE,
-    "credit.lo": NON_NEGATIVE,
-    "credit.hi": POSITIVE,
-    "credit.shape": POSITIVE,
-    "credit.scale": POSITIVE,
-    "eligibility.a": NON_NEGATIVE,
-    "eligibility.step_decay": UNIT,
-    "eligibility.episode_decay": UNIT,
-    "eligibility.rbf_per_dim": RBF_COUNT,
-    "eligibility.rel_width": POSITIVE,
-}
-
-#: RunSpec fields that a study sets itself; they may not appear in defaults/grid/conditions.
-RESERVED: dict[str, str] = {
-    "episodes": "[study] episodes",
-    "seed": "[study] seed",
-    "replicate": "[study] runs (replicates 0..runs-1)",
-    "study": "[study] name",
-    "condition": "the grid axes or a condition's label",
-}
-
-#: Nested parameter tables of a RunSpec: field name -> dataclass.
-NESTED: dict[str, type] = {
-    f.name: t for f in dataclasses.fields(RunSpec)
-    if dataclasses.is_dataclass(t := typing.get_type_hints(RunSpec)[f.name])
-}
-
-SECTIONS = ("study", "defaults", "grid", "conditions")
-NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
-TYPE_NAMES = {bool: "a boolean", int: "an integer", float: "a number", str: "a string"}
-
-
-class Key(NamedTuple):
-    """One settable run parameter of a study file.
-
-    Attributes:
-        path: Dotted field path, e.g. ``"sarsa.alpha"``.
-        type: Python type of the value: bool, int, float or str.
-        default: The dataclass default (``None``: the task's or variant's default).
-        doc: The field's docstring entry.
-        choices: Allowed strings, or ``None``.
-        range: Allowed interval of a number, or ``None``.
-    """
-
-    path: str
-    type: type
-    default: Any
-    doc: str
-    choices: tuple[str, ...] | None
-    range: Range | None
+MAX_RUNS_PER_CONDITION = 10_000_000
+MAX_CONDITIONS = 100_000
+"""Most conditions of a study (the grid size)."""
+MAX_RUNS = 100_000_000
+"""Most runs of a study (conditions x runs)."""
+MAX_NAME = 64
+"""Longest study name (it is also a folder name)."""
+NAME_RULE = (f"1-{MAX_NAME} characters: letters, digits, '_', '-', '.', starting with a "
+             "letter or digit")
+NAME_RE = re.compile(rf"[A-Za-z0-9][A-Za-z0-9_.-]{{0,{MAX_NAME - 1}}}")
+MAX_WEIGHT_BYTES_PER_NUMBER = 64
+"""A fixed Ĥ weight file may hold at most this many bytes per expected weight (+ 64 KiB)."""
+STEPS_PER_SECOND = {"mountain_car": 1_100_000, "cart_pole": 118_000}
+"""Measured engine speed on one core with Knox's grids (docs/engine.md, SARSA rows)."""
+COST_WARNING_SECONDS = 3600.0
+"""``validate`` warns when the cost bound exceeds this many seconds on one core."""
 
 
 @dataclass(frozen=True)
-class Study:
-    """A validated, expanded study file.
+class Header:
+    """The ``[study]`` table; its fields are the study's schema (as the RunSpec's are)."""
+
+    name: str = param(None, "Study name, also the results folder name (" + NAME_RULE + ").",
+                      default="")
+    description: str = param(None, "Free text.", default="")
+    seed: int = param(specs.SEED, "Root seed shared by every run.", default=0)
+    runs: int = param(Range(1, MAX_RUNS_PER_CONDITION), "Replicates per condition.", default=1)
+    episodes: int = param(Range(1, specs.MAX_EPISODES), "Counted episodes per run.",
+                          default=1)
+
+
+HEADER_REQUIRED = ("name", "seed", "runs", "episodes")
+"""``[study]`` keys without which a study is refused (``description`` may be left out)."""
+
+
+@dataclass(frozen=True)
+class Study(Header):
+    """A validated study file: its header, text, and one resolved RunSpec per condition.
 
     Attributes:
-        name: Study name (also the results folder name).
-        description: Free text.
-        seed: Root seed shared by every run.
-        runs: Replicates per condition.
-        episodes: Counted episodes per run.
         text: The study file's text, as read.
         hash: SHA-256 hex digest of ``text``.
-        specs: Resolved RunSpecs, condition by condition, replicates 0..runs-1 in each.
+        condition_specs: One resolved RunSpec (replicate 0) per condition, in file order.
         path: The study file.
     """
 
-    name: str
-    description: str
-    seed: int
-    runs: int
-    episodes: int
-    text: str
-    hash: str
-    specs: tuple[RunSpec, ...]
+    text: str = ""
+    hash: str = ""
+    condition_specs: tuple[RunSpec, ...] = ()
     path: Path | None = None
 
     @property
     def conditions(self) -> tuple[str, ...]:
         """Condition labels in file order."""
-        return tuple(dict.fromkeys(s.condition for s in self.specs))
+        return tuple(s.condition for s in self.condition_specs)
+
+    @property
+    def n_runs(self) -> int:
+        """Number of runs: conditions x replicates."""
+        return len(self.condition_specs) * self.runs
+
+    def iter_specs(self) -> Iterator[RunSpec]:
+        """Every run's RunSpec, condition by condition, replicates 0..runs-1 in each."""
+        for s in self.condition_specs:
+            for r in range(self.runs):
+                yield replace(s, replicate=r)
+
+    @functools.cached_property
+    def specs(self) -> tuple[RunSpec, ...]:
+        """Every run's RunSpec (built on first use; see :meth:`iter_specs`)."""
+        return tuple(self.iter_specs())
 
     @property
     def max_env_steps(self) -> int:
         """Upper bound on the environment steps of all runs (see :func:`max_env_steps`)."""
-        return sum(max_env_steps(s) for s in self.specs)
+        return sum(max_env_steps(s) for s in self.condition_specs) * self.runs
 
 
 class _Invalid(Exception):
@@ -172,10 +127,11 @@ class _Invalid(Exception):
 
 
 class _Setting(NamedTuple):
-    """A validated value and the key path it came from."""
+    """A validated value, the key path it came from, and its name (named values)."""
 
     value: Any
     where: str
+    name: str | None = None
 
 
 Settings = dict[str, _Setting]
@@ -183,19 +139,46 @@ Settings = dict[str, _Setting]
 
 # --- schema ------------------------------------------------------------------------------------
 
-def _attribute_docs(cls: type) -> dict[str, str]:
-    """The entries of the Google-style ``Attributes:`` section of a class docstring."""
-    docs: dict[str, str] = {}
-    current, inside = None, False
-    for line in (inspect.getdoc(cls) or "").splitlines():
-        if line.strip() == "Attributes:":
-            inside = True
-        elif inside and (m := re.match(r"^ {4}(\w+): (.*)$", line)):
-            current = m[1]
-            docs[current] = m[2].strip()
-        elif inside and current and line.startswith("        "):
-            docs[current] += " " + line.strip()
-    return docs
+NESTED: dict[str, type] = specs.TABLES
+"""Nested parameter tables of a RunSpec: field name -> dataclass."""
+
+RESERVED: dict[str, str] = {
+    "episodes": "[study] episodes",
+    "seed": "[study] seed",
+    "replicate": "[study] runs (replicates 0..runs-1)",
+    "study": "[study] name",
+    "condition": "the grid axes or a condition's label",
+}
+"""RunSpec fields that a study sets itself; they may not appear in defaults/grid/conditions."""
+
+SECTIONS = ("study", "defaults", "grid", "cross", "conditions")
+LINKED = "linked"
+"""The key of a grid (or of ``[cross]``) that holds groups of axes varying together."""
+TYPE_NAMES = {bool: "a boolean", int: "an integer", float: "a number", str: "a string"}
+
+
+class Key(NamedTuple):
+    """One settable parameter of a study file, as declared in :mod:`tamerbench.spec`.
+
+    Attributes:
+        path: Dotted field path, e.g. ``"sarsa.alpha"``.
+        type: Python type of the value: bool, int, float or str.
+        default: The dataclass default (``None``: from the task, variant or preset).
+        doc: The field's one-line meaning.
+        choices: Allowed strings, or ``None``.
+        range: Allowed interval of a number, or ``None``.
+        source: Where the default comes from: dataclass, task, variant or preset.
+        defaults: The task's or variant's values (source task or variant), else ``None``.
+    """
+
+    path: str
+    type: type
+    default: Any
+    doc: str
+    choices: tuple[str, ...] | None
+    range: Range | None
+    source: str = "dataclass"
+    defaults: dict[Any, Any] | None = None
 
 
 def _scalar_type(hint: Any) -> type:
@@ -204,38 +187,50 @@ def _scalar_type(hint: Any) -> type:
     return args[0]
 
 
-def _preset_names() -> tuple[str, ...]:
-    """Trainer presets, read when a study is validated (the registry grows)."""
-    from tamerbench import trainers
-
-    return tuple(trainers.PRESET_NAMES)
-
-
-def _keys_of(cls: type, prefix: str) -> Iterator[Key]:
-    """The settable keys of one dataclass, paths prefixed by ``prefix``."""
-    hints, docs = typing.get_type_hints(cls), _attribute_docs(cls)
+def _keys_of(cls: type, prefix: str, skip: tuple[str, ...] = ()) -> Iterator[Key]:
+    """The keys declared by one dataclass, paths prefixed by ``prefix``."""
+    hints = typing.get_type_hints(cls)
     for f in dataclasses.fields(cls):
-        path = prefix + f.name
-        if path in RESERVED or f.name in NESTED and not prefix:
+        if f.name in skip or "doc" not in f.metadata:
             continue
-        choices = _preset_names() if path == "trainer.preset" else CHOICES.get(path)
-        yield Key(path, _scalar_type(hints[f.name]), f.default, docs.get(f.name, ""),
-                  f.metadata.get("choices", choices), f.metadata.get("range", RANGES.get(path)))
+        allowed, meta = f.metadata["allowed"], f.metadata
+        yield Key(prefix + f.name, _scalar_type(hints[f.name]), f.default, meta["doc"],
+                  None if allowed is None or isinstance(allowed, Range) else allowed,
+                  allowed if isinstance(allowed, Range) else None,
+                  meta["source"], meta.get("task") or meta.get("variant"))
 
 
 def schema() -> dict[str, Key]:
-    """Every key a study may set, by dotted path, derived from the RunSpec dataclasses."""
-    keys = {k.path: k for k in _keys_of(RunSpec, "")}
+    """Every key a study may set in defaults, grids and conditions, by dotted path."""
+    keys = {k.path: k for k in _keys_of(RunSpec, "", tuple(RESERVED))}
     for name, cls in NESTED.items():
         keys.update((k.path, k) for k in _keys_of(cls, name + "."))
     return keys
 
 
+def header_schema() -> dict[str, Key]:
+    """The keys of ``[study]``, by dotted path (``study.name``, ...)."""
+    return {k.path: k for k in _keys_of(Header, "study.")}
+
+
+def _default_text(k: Key) -> str:
+    """The default column of the key table."""
+    if k.source == "dataclass":
+        return _fmt(k.default)
+    if k.source == "preset":
+        return "preset"
+    values = ", ".join(f"{'/'.join(w) if isinstance(w, tuple) else w} {_fmt(v)}"
+                       for w, v in (k.defaults or {}).items())
+    return f"{k.source}: {values}"
+
+
 def key_table() -> str:
-    """Markdown table of every settable key (the reference table of docs/studies.md)."""
+    """Markdown table of every key of a study file (the reference table of docs/studies.md)."""
     rows = ["| key | type | default | allowed | meaning |", "| --- | --- | --- | --- | --- |"]
-    for k in schema().values():
-        default = "task default" if k.default is None else _fmt(k.default)
+    keys = {p: k for p, k in header_schema().items()} | schema()
+    for k in keys.values():
+        default = "required" if k.path.split(".")[-1] in HEADER_REQUIRED and \
+            k.path.startswith("study.") else _default_text(k)
         allowed = ", ".join(k.choices) if k.choices else k.range.describe() if k.range else ""
         rows.append(f"| `{k.path}` | {k.type.__name__} | {default} | {allowed} | {k.doc} |")
     return "\n".join(rows)
@@ -271,6 +266,9 @@ def _check_type(value: Any, typ: type, where: str) -> Any:
                               f"got {_toml_type(value)} {_show(value)}")
     if isinstance(value, float) and not math.isfinite(value):
         raise _Invalid(where, f"expected a finite number, got {_fmt(value)}")
+    if typ is int and not INT64_MIN <= value <= INT64_MAX:
+        raise _Invalid(where, f"{value} does not fit a 64-bit integer; allowed: "
+                              f"[{INT64_MIN}, {INT64_MAX}]")
     return value
 
 
@@ -337,59 +335,82 @@ def _once(path: str, at: str, seen: dict[str, Any]) -> None:
 
 # --- sections ----------------------------------------------------------------------------------
 
-class _Header(NamedTuple):
-    name: str
-    description: str
-    seed: int
-    runs: int
-    episodes: int
-
-
-HEADER_KEYS: dict[str, tuple[type, Range | None]] = {
-    "name": (str, None), "description": (str, None), "seed": (int, Range(0, 2**63 - 1)),
-    "runs": (int, Range(1)), "episodes": (int, Range(1)),
-}
-
-
-def _header(doc: dict[str, Any]) -> _Header:
+def _header(doc: dict[str, Any]) -> Header:
     """Validate the ``[study]`` section."""
+    keys = header_schema()
     table = doc.get("study")
     if not isinstance(table, dict):
-        raise _Invalid("study", "missing [study] table (name, description, seed, runs, episodes)")
+        raise _Invalid("study", f"missing [study] table ({', '.join(k[6:] for k in keys)})")
     for name in table:
-        if name not in HEADER_KEYS:
-            raise _Invalid(f"study.{name}", f"unknown key; allowed: {', '.join(HEADER_KEYS)}")
-    values = {"description": ""}
-    for name, (typ, rng) in HEADER_KEYS.items():
-        if name not in table and name not in values:
-            raise _Invalid(f"study.{name}", f"missing; [study] needs {TYPE_NAMES[typ]} {name}")
+        if f"study.{name}" not in keys:
+            raise _Invalid(f"study.{name}", f"unknown key; allowed: "
+                                            f"{', '.join(k[6:] for k in keys)}")
+    values = {}
+    for path, key in keys.items():
+        name = path[6:]
         if name in table:
-            key = Key(f"study.{name}", typ, None, "", None, rng)
-            values[name] = _check_value(key, table[name], f"study.{name}")
-    if not NAME_RE.match(values["name"]):
-        raise _Invalid("study.name", f"{values['name']!r} is not a folder name; allowed: "
-                                     "letters, digits, '_', '-', '.', not starting with '.'")
-    return _Header(**values)
+            values[name] = _check_value(key, table[name], path)
+        elif name in HEADER_REQUIRED:
+            raise _Invalid(path, f"missing; [study] needs {TYPE_NAMES[key.type]} {name}")
+    if not NAME_RE.fullmatch(values["name"]):
+        raise _Invalid("study.name", f"{values['name']!r} is not a valid study name; allowed: "
+                                     f"{NAME_RULE}")
+    return Header(**values)
 
 
-def _grid(doc: dict[str, Any], keys: dict[str, Key]) -> list[tuple[str, list[_Setting]]]:
-    """Validate ``[grid]``: one ``(field path, values)`` per axis, in file order."""
-    table = doc.get("grid", {})
+Axis = list[tuple[tuple[str, _Setting], ...]]
+"""One axis: its values, each one or more (field path, setting) pairs (linked axes)."""
+
+
+def _axis_values(path: str, at: str, values: Any, key: Key) -> list[_Setting]:
+    """The validated values of one axis: a non-empty list, or a table of named values."""
+    if isinstance(values, dict) and values:
+        out = [_Setting(_check_value(key, v, f"{at}.{n}"), f"{at}.{n}", n)
+               for n, v in values.items()]
+    elif isinstance(values, list) and values:
+        out = [_Setting(_check_value(key, v, f"{at}[{i}]"), f"{at}[{i}]")
+               for i, v in enumerate(values)]
+    else:
+        raise _Invalid(at, f"a grid axis must be a non-empty list of values "
+                           f"({TYPE_NAMES[key.type]} each) or a table of named values, got "
+                           f"{_toml_type(values)} {_fmt(values)}")
+    _no_repeats(out)
+    return out
+
+
+def _axes(table: Any, where: str, keys: dict[str, Key]) -> list[Axis]:
+    """Validate one grid table: its axes in file order, linked groups as one axis each."""
     if not isinstance(table, dict):
-        raise _Invalid("grid", f"expected a table of axes, got {_toml_type(table)}")
-    axes: dict[str, list[_Setting]] = {}
-    for path, at, values in _flatten(table, "grid"):
-        _once(path, at, axes)
-        key = _lookup(path, at, keys)
-        if not isinstance(values, list) or not values:
-            raise _Invalid(at, f"a grid axis must be a non-empty list of values "
-                               f"({TYPE_NAMES[key.type]} each), got {_toml_type(values)} "
-                               f"{_fmt(values)}")
-        settings = [_Setting(_check_value(key, v, f"{at}[{i}]"), f"{at}[{i}]")
-                    for i, v in enumerate(values)]
-        _no_repeats(settings)
-        axes[path] = settings
-    return list(axes.items())
+        raise _Invalid(where, f"expected a table of axes, got {_toml_type(table)}")
+    axes: list[Axis] = []
+    seen: dict[str, Any] = {}
+    for path, at, values in _flatten({k: v for k, v in table.items() if k != LINKED}, where):
+        _once(path, at, seen)
+        seen[path] = at
+        axes.append([((path, s),) for s in _axis_values(path, at, values, _lookup(path, at, keys))])
+    groups = table.get(LINKED, [])
+    groups = [groups] if isinstance(groups, dict) else groups
+    if not isinstance(groups, list):
+        raise _Invalid(f"{where}.{LINKED}", "expected tables of axes that vary together")
+    for i, group in enumerate(groups):
+        axes.append(_linked(group, f"{where}.{LINKED}[{i}]", keys, seen))
+    return axes
+
+
+def _linked(group: Any, where: str, keys: dict[str, Key], seen: dict[str, Any]) -> Axis:
+    """Axes of equal length that vary together: value i of each goes with value i of the rest."""
+    if not isinstance(group, dict) or not group:
+        raise _Invalid(where, "expected a table of axes of equal length that vary together")
+    columns: list[tuple[str, list[_Setting]]] = []
+    for path, at, values in _flatten(group, where):
+        _once(path, at, seen)
+        seen[path] = at
+        columns.append((path, _axis_values(path, at, values, _lookup(path, at, keys))))
+    lengths = {len(v) for _, v in columns}
+    if len(lengths) > 1:
+        sizes = ", ".join(f"{p} {len(v)}" for p, v in columns)
+        raise _Invalid(where, f"linked axes must have the same number of values, got {sizes}")
+    return [tuple((p, v[i]) for p, v in columns) for i in range(lengths.pop())]
 
 
 def _no_repeats(settings: list[_Setting]) -> None:
@@ -400,6 +421,17 @@ def _no_repeats(settings: list[_Setting]) -> None:
         if marker in seen:
             raise _Invalid(s.where, f"duplicate value {_fmt(s.value)} (also {seen[marker]})")
         seen[marker] = s.where
+
+
+def _grids(doc: dict[str, Any], keys: dict[str, Key]) -> list[list[Axis]]:
+    """Validate ``[grid]`` (one table) or ``[[grid]]`` (several): the axes of each grid."""
+    grids = doc.get("grid", [])
+    if isinstance(grids, dict):
+        return [_axes(grids, "grid", keys)] if grids else []
+    if not isinstance(grids, list):
+        raise _Invalid("grid", f"expected a table of axes or [[grid]] tables, got "
+                               f"{_toml_type(grids)}")
+    return [_axes(g, f"grid[{i}]", keys) for i, g in enumerate(grids)]
 
 
 def _explicit(doc: dict[str, Any], keys: dict[str, Key]) -> list[tuple[str | None, Settings]]:
@@ -427,30 +459,64 @@ class _Condition(NamedTuple):
 
 
 def _label(settings: Settings, varied: Settings) -> str:
-    """Readable label: the technique, then ``key=value`` for every varied key."""
+    """Readable label: the technique, then a named value's name or ``key=value`` per axis."""
     technique = settings["technique"].value if "technique" in settings else RunSpec.technique
-    parts = [f"{p}={_fmt(s.value)}" for p, s in varied.items() if p != "technique"]
+    parts = [s.name or f"{p}={_fmt(s.value)}" for p, s in varied.items() if p != "technique"]
     return " ".join([technique, *parts])
 
 
-def _conditions(doc: dict[str, Any], keys: dict[str, Key]) -> list[_Condition]:
-    """Grid combinations over the defaults, then the explicit conditions over the defaults.
+def _size(axes: list[Axis]) -> int:
+    return math.prod(len(a) for a in axes)
 
-    A study with neither a grid nor explicit conditions has one condition: the defaults.
+
+def _crossed(grids: list[list[Axis]], cross: list[Axis]) -> int:
+    """Number of grid conditions, refused beyond :data:`MAX_CONDITIONS` before building any."""
+    n = sum(_size(g) for g in grids) * _size(cross)
+    if n > MAX_CONDITIONS:
+        raise _Invalid("grid", f"the grids give {n:,} conditions; the limit is "
+                               f"{MAX_CONDITIONS:,}")
+    return n
+
+
+def _combos(axes: list[Axis]) -> Iterator[tuple[Settings, str]]:
+    """Every combination of a list of axes: the settings it sets and where they came from."""
+    for combo in itertools.product(*axes):
+        over = {path: s for value in combo for path, s in value}
+        yield over, ", ".join(s.where for s in over.values())
+
+
+def _conditions(doc: dict[str, Any], keys: dict[str, Key]) -> list[_Condition]:
+    """Explicit conditions and grid conditions over the defaults, in file order.
+
+    Grid conditions: for every combination of the ``[cross]`` axes, every grid in file
+    order, every combination of its axes. A study with neither has one condition.
     """
     base = _settings(doc.get("defaults", {}), "defaults", keys)
-    axes, out = _grid(doc, keys), []
-    if axes:
-        for combo in itertools.product(*(values for _, values in axes)):
-            over = {path: s for (path, _), s in zip(axes, combo, strict=True)}
-            origin = "grid " + ", ".join(s.where for s in combo)
-            out.append(_Condition(_label(base | over, over), base | over, origin))
-    for i, (label, over) in enumerate(_explicit(doc, keys)):
-        out.append(_Condition(label or _label(base | over, over), base | over, f"conditions[{i}]"))
+    grids = _grids(doc, keys)
+    cross = _axes(doc.get("cross", {}), "cross", keys) if "cross" in doc else []
+    if cross and not grids:
+        raise _Invalid("cross", "[cross] axes are crossed with the grids; add a [[grid]]")
+    _crossed(grids, cross)
+    explicit = [_Condition(label or _label(base | over, over), base | over, f"conditions[{i}]")
+                for i, (label, over) in enumerate(_explicit(doc, keys))]
+    gridded = []
+    for shared, shared_at in _combos(cross):
+        for axes in grids:
+            for over, at in _combos(axes):
+                if clash := set(shared) & set(over):
+                    raise _Invalid(next(iter(over.values())).where,
+                                   f"{', '.join(sorted(clash))} is both a [cross] and a grid "
+                                   "axis; give it in one of them")
+                varied = shared | over
+                origin = "grid " + ", ".join(filter(None, (shared_at, at)))
+                gridded.append(_Condition(_label(base | varied, varied), base | varied, origin))
+    sections = [s for s in doc if s in ("grid", "conditions")]
+    parts = {"grid": gridded, "conditions": explicit}
+    out = [c for s in sections for c in parts[s]]
     return out or [_Condition(_label(base, {}), base, "defaults")]
 
 
-def _build(cond: _Condition, head: _Header) -> RunSpec:
+def _build(cond: _Condition, head: Header) -> RunSpec:
     """The resolved RunSpec (replicate 0) of one condition."""
     top = {p: s.value for p, s in cond.settings.items() if "." not in p}
     nested: dict[str, dict[str, Any]] = {name: {} for name in NESTED}
@@ -466,35 +532,79 @@ def _build(cond: _Condition, head: _Header) -> RunSpec:
 def _where(cond: _Condition, path: str) -> str:
     """Key path of a setting, or where its default applies, with the condition label."""
     s = cond.settings.get(path)
+    if s is None and path.startswith("trainer.") and "trainer.preset" in cond.settings:
+        s = cond.settings["trainer.preset"]
+        return f"{s.where} ({path} of the preset) [condition {cond.label!r}]"
     return f"{s.where if s else path + ' (default)'} [condition {cond.label!r}]"
 
 
 def _check_run(spec: RunSpec, cond: _Condition, base: Path) -> RunSpec:
-    """Cross-field checks of one resolved spec; resolves ``hhat.path`` against ``base``."""
-    end = spec.train_start + spec.train_episodes - 1
-    if spec.mode == "simultaneous" and end > spec.episodes:
-        raise _Invalid(_where(cond, "train_start"),
-                       f"training window {spec.train_start}..{end} "
-                       f"(train_episodes {spec.train_episodes}) ends after the last episode "
-                       f"{spec.episodes}; need train_start + train_episodes - 1 <= study.episodes")
-    if spec.credit.density == "uniform" and spec.credit.lo >= spec.credit.hi:
-        raise _Invalid(_where(cond, "credit.lo"),
-                       f"uniform delay density needs lo < hi, got [{spec.credit.lo}, "
-                       f"{spec.credit.hi}]")
-    if spec.hhat.kind == "fixed" and spec.technique != "sarsa":  # SARSA-only has no Ĥ
-        return replace(spec, hhat=replace(spec.hhat, path=_weights_path(spec, cond, base)))
+    """Cross-field checks of one resolved spec; resolves and checks its files."""
+    try:
+        spec.check()
+    except ParamError as exc:
+        raise _Invalid(_where(cond, exc.key), exc.message) from None
+    if spec.hhat.kind == "fixed" and specs.uses_hhat(spec):
+        path = _file(spec.hhat.path, _where(cond, "hhat.path"), base, "weight file")
+        _check_weights(path, spec, _where(cond, "hhat.path"))
+        spec = replace(spec, hhat=replace(spec.hhat, path=path))
+    if spec.trainer.preset == "replay":
+        path = _file(spec.trainer.log, _where(cond, "trainer.log"), base, "replay log")
+        _check_log(path, _where(cond, "trainer.log"))
+        spec = replace(spec, trainer=replace(spec.trainer, log=path))
     return spec
 
 
-def _weights_path(spec: RunSpec, cond: _Condition, base: Path) -> str:
-    """Absolute path of a fixed H-hat weight file, which must exist."""
-    where = _where(cond, "hhat.path")
-    if not spec.hhat.path:
-        raise _Invalid(where, 'hhat.kind = "fixed" needs hhat.path, a weight file')
-    path = (base / spec.hhat.path).resolve()
+def _file(name: str, where: str, base: Path, what: str) -> str:
+    """Absolute path of a file named in a study (relative to its folder), which must exist."""
+    path = (base / name).resolve()
     if not path.is_file():
-        raise _Invalid(where, f"weight file {str(path)!r} does not exist")
+        raise _Invalid(where, f"{what} {str(path)!r} does not exist")
     return str(path)
+
+
+@functools.lru_cache(maxsize=64)
+def _weights_ok(path: str, mtime_ns: int, expected: int) -> str | None:
+    """Why a weight file is unusable (``None``: it is fine); checked once per file version."""
+    from tamerbench.hhat import load_weights
+
+    limit = MAX_WEIGHT_BYTES_PER_NUMBER * expected + 65536
+    try:
+        load_weights(path, expected, max_bytes=limit)
+    except ValueError as exc:
+        return str(exc)
+    return None
+
+
+def _check_weights(path: str, spec: RunSpec, where: str) -> None:
+    """A fixed Ĥ's weight file: bounded size, a flat JSON array of the grid's length."""
+    from tamerbench.features import make_rbf
+    from tamerbench.tasks import task_info
+
+    info = task_info(spec.task)
+    block = make_rbf(info.low, info.high, spec.hhat.rbf_per_dim, spec.hhat.rel_width).block
+    why = _weights_ok(path, os.stat(path).st_mtime_ns, info.n_actions * block)
+    if why:
+        raise _Invalid(where, why)
+
+
+@functools.lru_cache(maxsize=64)
+def _log_ok(path: str, mtime_ns: int) -> str | None:
+    """Why a replay log is unusable (``None``: it is fine); checked once per file version."""
+    from tamerbench.trainers.replay import load_log
+
+    try:
+        load_log(path)
+    except (ValueError, OSError, RecursionError) as exc:
+        return " ".join(str(exc).split())
+    return None
+
+
+def _check_log(path: str, where: str) -> None:
+    """A replay log parses (format of ``tamerbench.trainers.replay``)."""
+    why = _log_ok(path, os.stat(path).st_mtime_ns)
+    if why:
+        raise _Invalid(where, why if path in why else f"{path}: {why}")
 
 
 def _unique(runs: list[tuple[RunSpec, _Condition]]) -> None:
@@ -512,6 +622,14 @@ def _unique(runs: list[tuple[RunSpec, _Condition]]) -> None:
         labels[cond.label], params[same] = cond.origin, f"{cond.origin} ({cond.label!r})"
 
 
+def _total(head: Header, n_conditions: int) -> None:
+    """Refuse studies of more than :data:`MAX_RUNS` runs."""
+    n = head.runs * n_conditions
+    if n > MAX_RUNS:
+        raise _Invalid("study.runs", f"{n_conditions:,} conditions x {head.runs:,} runs = "
+                                     f"{n:,} runs; the limit is {MAX_RUNS:,}")
+
+
 def parse_study(text: str, base: Path, file: str = "<study>") -> Study:
     """Validate and expand a study file's text; relative paths resolve against ``base``.
 
@@ -525,15 +643,16 @@ def parse_study(text: str, base: Path, file: str = "<study>") -> Study:
                 raise _Invalid(section, f"unknown section; allowed: {', '.join(SECTIONS)}")
         head, keys = _header(doc), schema()
         conditions = _conditions(doc, keys)
+        _total(head, len(conditions))
         runs = [(_check_run(_build(c, head), c, base), c) for c in conditions]
         _unique(runs)
     except tomllib.TOMLDecodeError as exc:
         raise UserError(f"{file}: not valid TOML: {exc}") from None
     except _Invalid as exc:
         raise UserError(f"{file}: {exc}") from None
-    expanded = tuple(replace(s, replicate=r) for s, _ in runs for r in range(head.runs))
     digest = hashlib.sha256(text.encode()).hexdigest()
-    return Study(*head, text=text, hash=digest, specs=expanded)
+    return Study(**dataclasses.asdict(head), text=text, hash=digest,
+                 condition_specs=tuple(s for s, _ in runs))
 
 
 def load_study(path: str | Path) -> Study:
@@ -546,18 +665,13 @@ def load_study(path: str | Path) -> Study:
     return replace(parse_study(text, path.resolve().parent, str(path)), path=path)
 
 
-def max_env_steps(spec: RunSpec) -> int:
-    """Upper bound on a run's environment steps: (episodes + phase-1 episodes) * step cap.
-
-    Sequential runs of a technique that uses H-hat first train it for ``train_episodes``
-    uncounted episodes. Episodes usually end before the cap, so this over-estimates.
-    """
-    spec = resolve(spec)
-    phase1 = spec.train_episodes if spec.mode == "sequential" and spec.technique != "sarsa" else 0
-    return (spec.episodes + phase1) * int(spec.max_steps or 0)
-
-
 # --- command line ------------------------------------------------------------------------------
+
+def cost_seconds(study: Study) -> float:
+    """Upper bound on the study's compute on one core at :data:`STEPS_PER_SECOND`."""
+    return sum(max_env_steps(s) * study.runs / STEPS_PER_SECOND[s.task]
+               for s in study.condition_specs)
+
 
 def describe(study: Study) -> str:
     """The text ``tamerbench validate`` prints: conditions, runs and estimated steps."""
@@ -567,12 +681,16 @@ def describe(study: Study) -> str:
              f"seed {study.seed}, {study.runs} runs per condition, "
              f"{study.episodes} episodes per run",
              f"{len(study.conditions)} conditions:"]
-    for label in study.conditions:
-        runs = [s for s in study.specs if s.condition == label]
-        steps = sum(max_env_steps(s) for s in runs)
-        lines.append(f"  {label:<48} {len(runs):>4} runs  <= {steps:>14,} steps")
-    lines.append(f"total: {len(study.specs)} runs, at most {study.max_env_steps:,} env steps "
+    for s in study.condition_specs:
+        steps = max_env_steps(s) * study.runs
+        lines.append(f"  {s.condition:<48} {study.runs:>4} runs  <= {steps:>14,} steps")
+    lines.append(f"total: {study.n_runs} runs, at most {study.max_env_steps:,} env steps "
                  "(episodes x step cap: an upper bound; most episodes end earlier)")
+    cost = cost_seconds(study)
+    if cost > COST_WARNING_SECONDS:
+        lines.append(f"warning: up to {cost / 3600:,.1f} core-hours at the measured engine "
+                     f"speed (mountain car {STEPS_PER_SECOND['mountain_car']:,} steps/s, cart "
+                     f"pole {STEPS_PER_SECOND['cart_pole']:,} steps/s on one core)")
     return "\n".join(lines)
 
 

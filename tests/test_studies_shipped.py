@@ -1,4 +1,4 @@
-"""Every study file in studies/ validates (CI validates them all and runs only the quickstart)."""
+"""Every study file in studies/ validates (CI validates them all and runs none)."""
 
 from pathlib import Path
 

@@ -188,7 +188,7 @@ def test_defaults_alone_make_one_condition(tmp_path):
 def test_fixed_hhat_path_resolves_against_study_folder(tmp_path):
     folder = tmp_path / "studies"
     folder.mkdir()
-    (folder / "w.json").write_text(json.dumps({"weights": [0.0]}))
+    (folder / "w.json").write_text(json.dumps([0.0] * 4803))  # 3 actions x (40 x 40 + 1)
     text = make(defaults=DEFAULTS + '\nhhat.kind = "fixed"\nhhat.path = "w.json"')
     study = load_study(write(folder, text))
     with_hhat = {s.hhat.path for s in study.specs if s.technique != "sarsa"}
@@ -213,8 +213,10 @@ def test_schema_follows_the_dataclasses():
 
 
 def test_docs_hold_the_generated_key_table():
-    docs = Path(__file__).parents[1] / "docs" / "studies.md"
-    assert key_table() in docs.read_text(), "regenerate the table with study.key_table()"
+    docs = (Path(__file__).parents[1] / "docs" / "studies.md").read_text()
+    assert docs.count("<!-- key table: begin -->") == 1 and docs.count("| key | type |") == 1
+    between = docs.split("<!-- key table: begin -->\n", 1)[1].split("<!-- key table: end -->")[0]
+    assert between == key_table() + "\n", "regenerate the table with study.key_table()"
 
 
 def test_max_env_steps_counts_sequential_phase_one(tmp_path):

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tamerbench import trainers
+from tamerbench import spec
 from tamerbench.credit import credit_apply_event, credit_model, credit_push_step, make_credit_buffer
 from tamerbench.errors import UserError
 from tamerbench.oracles import Oracle, oracle_q, save_oracle
@@ -26,7 +26,7 @@ from tamerbench.trainers.diagnostics import (
     trainer_counts,
 )
 from tamerbench.trainers.knowledge import grid_points, mean_spread, noisy_oracle
-from tamerbench.trainers.presets import preset_names, resolve_trainer
+from tamerbench.trainers.presets import PRESETS, resolve_trainer
 from tamerbench.trainers.replay import load_log, write_log
 
 REPO = Path(__file__).resolve().parents[1]
@@ -107,8 +107,8 @@ def test_oracle_actions_match_reference_interpolation():
 
 
 def test_preset_names_agree_and_resolve():
-    assert trainers.PRESET_NAMES == preset_names()
-    for name in preset_names()[1:]:
+    assert spec.PRESETS == ("none", *PRESETS)
+    for name in spec.PRESETS[1:]:
         cfg = resolve_trainer(TrainerParams(preset=name, log="x.csv"))
         assert set(cfg) - {"preset"} == {f for f in TrainerParams.__dataclass_fields__
                                          if f != "preset"}

@@ -19,12 +19,13 @@ from typing import NamedTuple
 import numpy as np
 
 from tamerbench._jit import kernel
+from tamerbench.spec import TASKS, VARIANTS
 from tamerbench.tasks.cart_pole import CP_FORCE_NOISE, THETA_THRESHOLD, cp_reset, cp_step
 from tamerbench.tasks.envs import register_envs
 from tamerbench.tasks.mountain_car import mc_reset, mc_step
 
-TASK_CODES = {"mountain_car": 0, "cart_pole": 1}
-VARIANT_CODES = {"rl-library": 0, "gym": 1}
+TASK_CODES = {n: i for i, n in enumerate(TASKS)}
+VARIANT_CODES = {n: i for i, n in enumerate(VARIANTS)}
 
 _MOUNTAIN_CAR = TASK_CODES["mountain_car"]
 _CART_POLE = TASK_CODES["cart_pole"]

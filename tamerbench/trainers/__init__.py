@@ -1,12 +1,6 @@
 """Simulated trainers: what the episode loop asks of a trainer, and the named presets.
 
-``PRESET_NAMES`` lists every preset a study file may name under ``trainer.preset``;
-"none" means the run has no trainer (SARSA-only runs, or a fixed Ĥ). It must equal
-``tamerbench.trainers.presets.preset_names()`` (a test checks); it is spelled out here so
-that validating a study does not import the compiled trainer code. See docs/trainers.md.
+The names a study may give ``trainer.preset`` are ``tamerbench.spec.PRESETS``, derived
+from :data:`tamerbench.trainers.presets.PRESETS` ("none" means the run has no trainer:
+SARSA-only runs, or a fixed Ĥ). See docs/trainers.md.
 """
-
-PRESET_NAMES: tuple[str, ...] = (
-    "none", "ideal", "attentive", "typical", "sparse", "noisy", "fatigued", "positive-biased",
-    "novice", "replay", "knox-handcoded",
-)

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from tamerbench.oracles import ORACLE_DIR
-from tamerbench.spec import TrainerParams
+from tamerbench.spec import DELAYS, JUDGEMENTS, PRESS_MODES, TrainerParams
 from tamerbench.tasks import task_info
 from tamerbench.trainers import core
 from tamerbench.trainers.core import Trainer, trainer_of
@@ -24,7 +24,6 @@ from tamerbench.trainers.handcoded import knox_params
 from tamerbench.trainers.knowledge import build_knowledge
 from tamerbench.trainers.presets import resolve_trainer
 from tamerbench.trainers.replay import load_log
-from tamerbench.trainers.schema import DELAYS, JUDGEMENTS, PRESS_MODES
 
 _DELAY_FIELDS = {"fixed": ("delay_seconds", None), "uniform": ("delay_lo", "delay_hi"),
                  "gamma": ("delay_shape", "delay_scale"),
@@ -102,9 +101,6 @@ def make_trainer(params: TrainerParams, task: str, variant: str, *, step_seconds
     if name == "none":
         return trainer_of(core.TRAINER_NONE, np.zeros(1), n_actions, step_seconds)
     if name == KNOX_PRESET:
-        if cfg["delay"] != "fixed":
-            raise ValueError("trainer: knox-handcoded has a fixed delay; got delay "
-                             f"{cfg['delay']!r}")
         return trainer_of(core.TRAINER_KNOX, knox_params(cfg["delay_seconds"]), n_actions,
                           step_seconds)
     p = params_array(cfg)

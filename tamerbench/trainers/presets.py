@@ -1,18 +1,16 @@
-"""Named trainer presets and their resolution against a study's overrides.
+"""Named trainer presets (data) and their resolution against a study's overrides.
 
 A preset is a full set of trainer-model parameters (the fields of
-:class:`tamerbench.spec.TrainerParams` other than ``preset``). :func:`resolve_trainer`
-starts from the preset and replaces every field the study set (not ``None``). The
-rationale and sources of each preset are in docs/trainers.md (REFERENCE.md §Simulated
-trainers in the literature).
+:class:`tamerbench.spec.TrainerParams` other than ``preset``). The parameters' types,
+ranges and cross-field rules are declared on those fields (``tamerbench.spec``); this
+module holds only the values, so the schema can read them without importing trainer
+code. The rationale and sources of each preset are in docs/trainers.md.
 """
 
 from __future__ import annotations
 
 import dataclasses
 from typing import TYPE_CHECKING, Any
-
-from tamerbench.trainers.schema import DELAYS, JUDGEMENTS, KNOWLEDGE, PRESS_MODES
 
 if TYPE_CHECKING:
     from tamerbench.spec import TrainerParams
@@ -52,43 +50,16 @@ MODEL_PRESETS = tuple(k for k in PRESETS if k not in ("replay", "knox-handcoded"
 """Presets run by the compiled trainer model (code ``TRAINER_MODEL``)."""
 
 
-def preset_names() -> tuple[str, ...]:
-    """Every name ``trainer.preset`` accepts, ``none`` first."""
-    return ("none", *PRESETS)
-
-
-def _check(cfg: dict[str, Any], name: str) -> None:
-    """Cross-field checks the per-field metadata cannot express."""
-    for key, allowed in (("knowledge", KNOWLEDGE), ("judgement", JUDGEMENTS),
-                         ("delay", DELAYS), ("press_mode", PRESS_MODES)):
-        if cfg[key] not in allowed:
-            raise ValueError(f"trainer.{key}: unknown value {cfg[key]!r}; allowed: "
-                             f"{', '.join(allowed)}")
-    if cfg["delay"] == "uniform" and cfg["delay_lo"] > cfg["delay_hi"]:
-        raise ValueError(f"trainer: uniform delay needs delay_lo <= delay_hi, got "
-                         f"[{cfg['delay_lo']}, {cfg['delay_hi']}]")
-    if cfg["press2"] > cfg["press3"]:
-        raise ValueError(f"trainer: need press2 <= press3, got {cfg['press2']} > {cfg['press3']}")
-    if name == "replay" and not cfg["log"]:
-        raise ValueError('trainer.log: preset "replay" needs a log file (CSV or JSONL)')
-
-
 def resolve_trainer(params: TrainerParams) -> dict[str, Any]:
     """Full parameter dict of ``params``: its preset's values, overridden by set fields.
 
+    ``{"preset": "none"}`` for a run without a trainer.
+
     Raises:
-        ValueError: Unknown preset, unknown choice, or inconsistent values.
+        ValueError: Unknown preset or inconsistent values (``TrainerParams.check``).
     """
-    name = params.preset
-    if name == "none":
+    if params.preset == "none":
         return {"preset": "none"}
-    if name not in PRESETS:
-        raise ValueError(f"trainer.preset: unknown preset {name!r}; allowed: "
-                         f"{', '.join(preset_names())}")
-    cfg = dict(BASE, **PRESETS[name])
-    for f in dataclasses.fields(params):
-        value = getattr(params, f.name)
-        if f.name != "preset" and value is not None:
-            cfg[f.name] = value
-    _check(cfg, name)
-    return {"preset": name, **cfg}
+    full = params.resolved()
+    full.check()
+    return dataclasses.asdict(full)
