@@ -39,7 +39,8 @@ from typing import Any, NamedTuple
 from tamerbench import spec as specs
 from tamerbench.errors import UserError
 from tamerbench.ranges import INT64_MAX, INT64_MIN, Range
-from tamerbench.spec import ParamError, RunSpec, max_env_steps, param, resolve
+from tamerbench.spec import ParamError, RunSpec, TrainerParams, max_env_steps, param, resolve
+from tamerbench.trainers import population as pop
 
 MAX_RUNS_PER_CONDITION = 10_000_000
 MAX_CONDITIONS = 100_000
@@ -57,6 +58,10 @@ STEPS_PER_SECOND = {"mountain_car": 1_100_000, "cart_pole": 118_000}
 """Measured engine speed on one core with Knox's grids (docs/engine.md, SARSA rows)."""
 COST_WARNING_SECONDS = 3600.0
 """``validate`` warns when the cost bound exceeds this many seconds on one core."""
+POPULATION = "trainer.population"
+"""The key of a trainer population (docs/trainers.md): parameters drawn per replicate."""
+CHECKED_DRAWS = 10_000
+"""``validate`` checks the cross-field rules of the first this many draws of a population."""
 
 
 @dataclass(frozen=True)
@@ -83,14 +88,17 @@ class Study(Header):
     Attributes:
         text: The study file's text, as read.
         hash: SHA-256 hex digest of ``text``.
-        condition_specs: One resolved RunSpec (replicate 0) per condition, in file order.
+        condition_specs: One resolved RunSpec (replicate 0) per condition, in file order;
+            a condition with a trainer population holds its trainer before the draw.
         path: The study file.
+        populations: Per condition, its trainer population or ``None``.
     """
 
     text: str = ""
     hash: str = ""
     condition_specs: tuple[RunSpec, ...] = ()
     path: Path | None = None
+    populations: tuple[_Drawn | None, ...] = ()
 
     @property
     def conditions(self) -> tuple[str, ...]:
@@ -104,9 +112,10 @@ class Study(Header):
 
     def iter_specs(self) -> Iterator[RunSpec]:
         """Every run's RunSpec, condition by condition, replicates 0..runs-1 in each."""
-        for s in self.condition_specs:
+        for s, drawn in zip(self.condition_specs, self.populations or
+                            (None,) * len(self.condition_specs), strict=True):
             for r in range(self.runs):
-                yield replace(s, replicate=r)
+                yield _replicate(s, drawn, r)
 
     @functools.cached_property
     def specs(self) -> tuple[RunSpec, ...]:
@@ -117,6 +126,23 @@ class Study(Header):
     def max_env_steps(self) -> int:
         """Upper bound on the environment steps of all runs (see :func:`max_env_steps`)."""
         return sum(max_env_steps(s) for s in self.condition_specs) * self.runs
+
+
+class _Drawn(NamedTuple):
+    """A condition's trainer population: the trainer as the study set it, and the draws."""
+
+    trainer: TrainerParams
+    population: pop.Population
+    where: str
+
+
+def _replicate(spec: RunSpec, drawn: _Drawn | None, r: int) -> RunSpec:
+    """Replicate ``r`` of a condition: its population's draw becomes concrete trainer fields."""
+    if drawn is None:
+        return replace(spec, replicate=r)
+    values = pop.draw(drawn.population, spec.seed, r)
+    trainer = replace(drawn.trainer, **values).resolved()
+    return replace(spec, replicate=r, trainer=replace(trainer, log=spec.trainer.log))
 
 
 class _Invalid(Exception):
@@ -154,7 +180,8 @@ RESERVED: dict[str, str] = {
 SECTIONS = ("study", "defaults", "grid", "cross", "conditions")
 LINKED = "linked"
 """The key of a grid (or of ``[cross]``) that holds groups of axes varying together."""
-TYPE_NAMES = {bool: "a boolean", int: "an integer", float: "a number", str: "a string"}
+TYPE_NAMES = {bool: "a boolean", int: "an integer", float: "a number", str: "a string",
+              dict: "a table"}
 
 
 class Key(NamedTuple):
@@ -275,6 +302,11 @@ def _check_type(value: Any, typ: type, where: str) -> Any:
 def _check_value(key: Key, value: Any, where: str) -> Any:
     """``value`` validated against the key's type, choices and range."""
     value = _check_type(value, key.type, where)
+    if key is POPULATION_KEY:
+        try:
+            return pop.parse_population(value, where)
+        except pop.PopulationError as exc:
+            raise _Invalid(exc.where, str(exc).removeprefix(f"{exc.where}: ")) from None
     if key.choices is not None and value not in key.choices:
         raise _Invalid(where, f"unknown value {value!r}; allowed: {', '.join(key.choices)}")
     if key.range is not None and value not in key.range:
@@ -282,10 +314,16 @@ def _check_value(key: Key, value: Any, where: str) -> Any:
     return value
 
 
+POPULATION_KEY = Key(POPULATION, dict, None, "Trainer parameters drawn per replicate.", None,
+                     None)
+
+
 def _lookup(path: str, where: str, keys: dict[str, Key]) -> Key:
     """The schema key at ``path``, or an error listing the allowed keys at that level."""
     if path in keys:
         return keys[path]
+    if path == POPULATION:
+        return POPULATION_KEY
     if path in RESERVED:
         raise _Invalid(where, f"cannot be set here; it comes from {RESERVED[path]}")
     if path in NESTED:
@@ -364,6 +402,10 @@ Axis = list[tuple[tuple[str, _Setting], ...]]
 
 def _axis_values(path: str, at: str, values: Any, key: Key) -> list[_Setting]:
     """The validated values of one axis: a non-empty list, or a table of named values."""
+    if key is POPULATION_KEY and not (isinstance(values, dict) and values and
+                                      all(isinstance(v, dict) for v in values.values())):
+        raise _Invalid(at, "a grid axis of trainer populations must be a table of named "
+                           "populations, e.g. {low = {mistake = {...}}, high = {...}}")
     if isinstance(values, dict) and values:
         out = [_Setting(_check_value(key, v, f"{at}.{n}"), f"{at}.{n}", n)
                for n, v in values.items()]
@@ -521,7 +563,7 @@ def _build(cond: _Condition, head: Header) -> RunSpec:
     top = {p: s.value for p, s in cond.settings.items() if "." not in p}
     nested: dict[str, dict[str, Any]] = {name: {} for name in NESTED}
     for path, s in cond.settings.items():
-        if "." in path:
+        if "." in path and path != POPULATION:
             table, leaf = path.split(".", 1)
             nested[table][leaf] = s.value
     parts = {name: NESTED[name](**kw) for name, kw in nested.items()}
@@ -607,15 +649,35 @@ def _check_log(path: str, where: str) -> None:
         raise _Invalid(where, why if path in why else f"{path}: {why}")
 
 
-def _unique(runs: list[tuple[RunSpec, _Condition]]) -> None:
-    """No two conditions may share a label or all their parameters."""
+def _drawn(spec: RunSpec, cond: _Condition, head: Header) -> _Drawn | None:
+    """A condition's population, with the rules of its first draws checked."""
+    setting = cond.settings.get(POPULATION)
+    if setting is None:
+        return None
+    table = {p.split(".", 1)[1]: s.value for p, s in cond.settings.items()
+             if p.startswith("trainer.") and p != POPULATION}
+    drawn = _Drawn(TrainerParams(**table), setting.value, setting.where)
+    if spec.trainer.preset == "none" and "preset" not in setting.value.names():
+        raise _Invalid(_where(cond, "trainer.preset"), "a trainer population needs a trainer "
+                                                        "preset (or draws trainer.preset)")
+    for r in range(min(head.runs, CHECKED_DRAWS)):
+        try:
+            _replicate(spec, drawn, r).check()
+        except ParamError as exc:
+            raise _Invalid(f"{setting.where} [condition {cond.label!r}, replicate {r}]",
+                           f"the draw breaks a rule: {exc}") from None
+    return drawn
+
+
+def _unique(runs: list[tuple[RunSpec, _Condition]], drawn: tuple[_Drawn | None, ...]) -> None:
+    """No two conditions may share a label or all their parameters (and population)."""
     labels: dict[str, str] = {}
-    params: dict[str, str] = {}
-    for spec, cond in runs:
+    params: dict[tuple[str, Any], str] = {}
+    for (spec, cond), d in zip(runs, drawn, strict=True):
         if cond.label in labels:
             raise _Invalid(cond.origin, f"condition label {cond.label!r} is also used by "
                                         f"{labels[cond.label]}; labels must be distinct")
-        same = replace(spec, condition="").run_id
+        same = (replace(spec, condition="").run_id, d and d.population)
         if same in params:
             raise _Invalid(cond.origin, f"same run parameters as {params[same]} (run_id "
                                         f"{spec.run_id}); remove one of them")
@@ -645,14 +707,15 @@ def parse_study(text: str, base: Path, file: str = "<study>") -> Study:
         conditions = _conditions(doc, keys)
         _total(head, len(conditions))
         runs = [(_check_run(_build(c, head), c, base), c) for c in conditions]
-        _unique(runs)
+        drawn = tuple(_drawn(s, c, head) for s, c in runs)
+        _unique(runs, drawn)
     except tomllib.TOMLDecodeError as exc:
         raise UserError(f"{file}: not valid TOML: {exc}") from None
     except _Invalid as exc:
         raise UserError(f"{file}: {exc}") from None
     digest = hashlib.sha256(text.encode()).hexdigest()
     return Study(**dataclasses.asdict(head), text=text, hash=digest,
-                 condition_specs=tuple(s for s, _ in runs))
+                 condition_specs=tuple(s for s, _ in runs), populations=drawn)
 
 
 def load_study(path: str | Path) -> Study:
@@ -686,12 +749,29 @@ def describe(study: Study) -> str:
         lines.append(f"  {s.condition:<48} {study.runs:>4} runs  <= {steps:>14,} steps")
     lines.append(f"total: {study.n_runs} runs, at most {study.max_env_steps:,} env steps "
                  "(episodes x step cap: an upper bound; most episodes end earlier)")
+    lines += _population_lines(study)
     cost = cost_seconds(study)
     if cost > COST_WARNING_SECONDS:
         lines.append(f"warning: up to {cost / 3600:,.1f} core-hours at the measured engine "
                      f"speed (mountain car {STEPS_PER_SECOND['mountain_car']:,} steps/s, cart "
                      f"pole {STEPS_PER_SECOND['cart_pole']:,} steps/s on one core)")
     return "\n".join(lines)
+
+
+def _population_lines(study: Study) -> list[str]:
+    """Each distinct trainer population and the conditions that draw from it."""
+    groups: dict[pop.Population, list[str]] = {}
+    for s, drawn in zip(study.condition_specs, study.populations, strict=True):
+        if drawn is not None:
+            groups.setdefault(drawn.population, []).append(s.condition)
+    lines = []
+    for population, labels in groups.items():
+        more = ", ..." if len(labels) > 3 else ""
+        which = "every condition" if len(labels) == len(study.conditions) else \
+            f"{len(labels)} conditions ({', '.join(labels[:3])}{more})"
+        lines.append(f"trainer population of {which}; replicate r of each meets the same trainer:")
+        lines += [f"  {line}" for line in pop.describe(population)]
+    return lines
 
 
 def cli_validate(args: Any) -> int:

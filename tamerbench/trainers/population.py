@@ -38,7 +38,7 @@ import numpy as np
 from scipy import special, stats
 
 from tamerbench.ranges import Range
-from tamerbench.trainers import PRESET_NAMES
+from tamerbench.spec import PRESETS as PRESET_NAMES
 
 POPULATION_KEY = 0x504F50
 """Second spawn-key word of the population streams ("POP"); far above the run's children."""
@@ -137,7 +137,9 @@ def _field_kind(f: dataclasses.Field[Any]) -> tuple[str, Range | None, tuple[str
     """(``"int"``, ``"float"`` or ``"str"``, allowed range, allowed choices) of a field."""
     t = str(f.type)
     kind = "int" if "int" in t else "float" if "float" in t else "str"
-    return kind, f.metadata.get("range"), f.metadata.get("choices")
+    allowed = f.metadata.get("allowed")
+    rng = allowed if isinstance(allowed, Range) else None
+    return kind, rng, None if allowed is None or rng is not None else allowed
 
 
 def _parse_one(where: str, name: str, spec: Any, f: dataclasses.Field[Any]) -> Dist:
