@@ -656,6 +656,9 @@ def _drawn(spec: RunSpec, cond: _Condition, head: Header) -> _Drawn | None:
         return None
     table = {p.split(".", 1)[1]: s.value for p, s in cond.settings.items()
              if p.startswith("trainer.") and p != POPULATION}
+    if both := sorted(set(table) & set(setting.value.names()) - {"preset"}):
+        raise _Invalid(setting.where, f"trainer.{both[0]} is both set and drawn "
+                                      f"[condition {cond.label!r}]; give it once")
     drawn = _Drawn(TrainerParams(**table), setting.value, setting.where)
     if spec.trainer.preset == "none" and "preset" not in setting.value.names():
         raise _Invalid(_where(cond, "trainer.preset"), "a trainer population needs a trainer "

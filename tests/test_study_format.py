@@ -112,6 +112,9 @@ def test_population_axis_and_validate_output(tmp_path, capsys):
     ('technique = "tamer"\ntrainer.preset = "typical"\n'
      'trainer.population.press2 = {dist = "uniform", lo = 0.95, hi = 1.0}\n',
      "replicate 0]: the draw breaks a rule: trainer.press2"),
+    ('technique = "tamer"\ntrainer.preset = "typical"\ntrainer.mistake = 0.1\n'
+     'trainer.population.mistake = {dist = "beta", a = 2, b = 18}\n',
+     "trainer.mistake is both set and drawn"),
 ])
 def test_population_mistakes_fail_at_validate(tmp_path, body, where):
     with pytest.raises(UserError) as info:
