@@ -243,7 +243,7 @@ def header_schema() -> dict[str, Key]:
 def _default_text(k: Key) -> str:
     """The default column of the key table."""
     if k.source == "dataclass":
-        return _fmt(k.default)
+        return "" if k.default is None else _fmt(k.default)
     if k.source == "preset":
         return "preset"
     values = ", ".join(f"{'/'.join(w) if isinstance(w, tuple) else w} {_fmt(v)}"
@@ -254,12 +254,13 @@ def _default_text(k: Key) -> str:
 def key_table() -> str:
     """Markdown table of every key of a study file (the reference table of docs/studies.md)."""
     rows = ["| key | type | default | allowed | meaning |", "| --- | --- | --- | --- | --- |"]
-    keys = {p: k for p, k in header_schema().items()} | schema()
+    keys = header_schema() | schema() | {POPULATION: POPULATION_KEY}
     for k in keys.values():
         default = "required" if k.path.split(".")[-1] in HEADER_REQUIRED and \
             k.path.startswith("study.") else _default_text(k)
         allowed = ", ".join(k.choices) if k.choices else k.range.describe() if k.range else ""
-        rows.append(f"| `{k.path}` | {k.type.__name__} | {default} | {allowed} | {k.doc} |")
+        typ = "table" if k.type is dict else k.type.__name__
+        rows.append(f"| `{k.path}` | {typ} | {default} | {allowed} | {k.doc} |")
     return "\n".join(rows)
 
 
@@ -314,8 +315,8 @@ def _check_value(key: Key, value: Any, where: str) -> Any:
     return value
 
 
-POPULATION_KEY = Key(POPULATION, dict, None, "Trainer parameters drawn per replicate.", None,
-                     None)
+POPULATION_KEY = Key(POPULATION, dict, None, "Trainer parameters drawn per replicate: "
+                     "{param = {dist = ...}, ...} (see Trainer populations).", None, None)
 
 
 def _lookup(path: str, where: str, keys: dict[str, Key]) -> Key:
