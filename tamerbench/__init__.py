@@ -1,12 +1,13 @@
 """tamerbench: a benchmark harness for TAMER+RL (Knox & Stone, AAMAS 2012).
 
-Importing the package registers its gymnasium ids (``tamerbench/MountainCar-rllib-v0``, ...).
+Importing the package registers its gymnasium ids (``tamerbench/MountainCar-rllib-v0``,
+...; :mod:`tamerbench.gym_ids`) and nothing else: the compiled engine (and numba, whose
+cache :mod:`tamerbench._jit` configures) is imported only by the modules that need it, so
+validating a study file stays fast.
 """
 
-from tamerbench import _numba_cache
+from tamerbench.gym_ids import register_envs
 
-_numba_cache.configure()  # before any compiled function is defined
-
-import tamerbench.tasks  # noqa: E402, F401  (registers the gymnasium ids)
+register_envs()
 
 __version__ = "0.1.0"

@@ -23,7 +23,9 @@ numba keeps one compiled version per signature. Code that needs the runtime (sor
 some of numpy's random generators) is therefore compiled with :func:`runtime`, which sets
 it on explicitly; such a function must not return an array to a kernel.
 
-Under ``NUMBA_DISABLE_JIT=1`` both decorators return the plain Python function.
+Under ``NUMBA_DISABLE_JIT=1`` both decorators return the plain Python function. Importing
+this module points numba's cache at the package's folder (:mod:`tamerbench._numba_cache`):
+every module with compiled code imports it before defining any.
 """
 
 from __future__ import annotations
@@ -32,9 +34,13 @@ import types
 from collections.abc import Callable
 from typing import Any
 
-from numba import njit
-from numba.core import config
-from numba.core.registry import CPUDispatcher
+from tamerbench import _numba_cache
+
+_numba_cache.configure()  # before any compiled function is defined
+
+from numba import njit  # noqa: E402
+from numba.core import config  # noqa: E402
+from numba.core.registry import CPUDispatcher  # noqa: E402
 
 
 class KernelDispatcher(CPUDispatcher):
@@ -79,3 +85,14 @@ def kernel(fn: Callable[..., Any] | None = None, **options: Any) -> Any:
 def runtime(fn: Callable[..., Any]) -> Any:
     """``njit(cache=True)`` with numba's runtime on, even when called from a kernel."""
     return njit(cache=True, _nrt=True)(fn)
+
+
+def _plain(x: Any) -> Any:
+    return x
+
+
+#: ``plain(x)`` is ``x`` typed as a plain run-time value. Numba compiles a function once
+#: per *literal* argument: a kernel called once with the constant ``True`` (or ``-1``) and
+#: once with a variable is compiled twice, callees included. Wrap such constants in
+#: ``plain`` at the call site (``tests/test_numba_cache.py`` checks the loop for it).
+plain = kernel(_plain)

@@ -50,11 +50,12 @@ PURE_PYTHON = "mc-sarsa-8x8"
 
 
 def _timed_run(spec: RunSpec) -> tuple[int, float]:
-    from tamerbench.run import run
+    """Steps and seconds of one whole run (setup by ``prepare`` and the compiled ``execute``)."""
+    from tamerbench.run import execute, prepare
 
     start = time.perf_counter()
-    out = run(spec)
-    return int(out["steps"].sum()), time.perf_counter() - start
+    records = execute(prepare(spec))
+    return int(records.steps.sum()), time.perf_counter() - start
 
 
 def measure(spec: RunSpec, repeats: int = 3) -> dict[str, float]:

@@ -380,3 +380,16 @@ def credit_clear(buf: CreditBuffer) -> None:
     """Drop every pending step without producing samples (keeps the index counter)."""
     buf.head[0] = 0
     buf.count[0] = 0
+
+
+@kernel
+def credit_share(model: CreditModel, t: float, t_judged: float, total: float) -> float:
+    """Share of an event's credit on the step it judged; NaN if unknown or uncredited.
+
+    ``total`` is what ``credit_apply_event`` returned for the event; ``t_judged`` is NaN for
+    events of a time-stamped replay log. An event that credited nothing (``total = 0``)
+    also gives NaN: it carried no information to any step.
+    """
+    if math.isnan(t_judged) or not total > 0.0:
+        return np.nan
+    return step_credit(model, t, t_judged) / total

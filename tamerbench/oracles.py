@@ -28,7 +28,6 @@ import argparse
 import functools
 import json
 import os
-import tempfile
 import time
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -37,6 +36,7 @@ import numpy as np
 from numba import njit
 
 from tamerbench._jit import kernel
+from tamerbench.atomic import atomic_write
 from tamerbench.errors import UserError
 from tamerbench.spec import TASKS, VARIANT_DEFAULTS, VARIANTS
 from tamerbench.tasks import TASK_CODES, VARIANT_CODES, env_reset, env_step, task_info
@@ -482,19 +482,6 @@ def _stem(task: str, variant: str, directory: str | os.PathLike[str]) -> Path:
     return Path(directory) / f"{task}-{variant}"
 
 
-def _atomic_write(path: Path, write: Any) -> None:
-    """Call ``write(file)`` on a temporary file beside ``path``, then move it into place."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            write(fh)
-        os.chmod(tmp, 0o644)  # mkstemp creates 0600; artifacts are meant to be shared
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def save_oracle(
     path_stem: str | os.PathLike[str], oracle: Oracle, meta: dict[str, Any]
 ) -> None:
@@ -503,9 +490,9 @@ def save_oracle(
     stem.parent.mkdir(parents=True, exist_ok=True)
     arrays = dict(low=oracle.low, high=oracle.high, shape=oracle.shape,
                   q=oracle.q.astype(np.float32))
-    _atomic_write(stem.with_suffix(".npz"), lambda fh: np.savez_compressed(fh, **arrays))
+    atomic_write(stem.with_suffix(".npz"), lambda fh: np.savez_compressed(fh, **arrays))
     text = json.dumps(meta, indent=2, sort_keys=True) + "\n"
-    _atomic_write(stem.with_suffix(".json"), lambda fh: fh.write(text.encode()))
+    atomic_write(stem.with_suffix(".json"), lambda fh: fh.write(text.encode()))
 
 
 def load_oracle(
@@ -591,7 +578,7 @@ def write_readme(directory: str | os.PathLike[str] = ORACLE_DIR) -> None:
     """(Re)write ``<directory>/README.md`` with the build table, atomically."""
     path = Path(directory) / "README.md"
     text = _README_HEAD + build_table(directory)
-    _atomic_write(path, lambda fh: fh.write(text.encode()))
+    atomic_write(path, lambda fh: fh.write(text.encode()))
 
 
 # --------------------------------------------------------------------------- check

@@ -21,9 +21,7 @@ from __future__ import annotations
 import dataclasses
 import datetime as dt
 import json
-import os
 import subprocess
-import tempfile
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -35,6 +33,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 import tamerbench
+from tamerbench.atomic import atomic_write
 from tamerbench.errors import UserError
 from tamerbench.spec import RunSpec, resolve, to_dict
 from tamerbench.study import NESTED, Study
@@ -48,24 +47,6 @@ COLUMNS = SPEC_COLUMNS + RECORD_COLUMNS
 
 
 # --- files -------------------------------------------------------------------------------------
-
-def atomic_write(path: Path, write: Callable[[IO[bytes]], None]) -> None:
-    """Write ``path`` through a temporary file in the same folder and ``os.replace``.
-
-    Readers see either no file or the whole file; on any error (or Ctrl-C) the temporary
-    file is removed.
-    """
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            write(fh)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
 
 def _write_json(path: Path, data: Mapping[str, Any]) -> None:
     text = json.dumps(data, indent=2, sort_keys=False) + "\n"

@@ -1,11 +1,15 @@
 """THE episode loop: one :class:`~tamerbench.spec.RunSpec` in, per-episode records out.
 
-:func:`run` resolves every choice in Python (task, variant, technique, Ĥ kind, trainer,
-delay density, feature grids, seeds), turns it into integer codes and arrays, and then
-executes the whole run — all episodes — in compiled code. Techniques
-(:mod:`tamerbench.combine`), Ĥ models (:mod:`tamerbench.hhat`), trainers
-(:mod:`tamerbench.trainers`) and credit assignment (:mod:`tamerbench.credit`) plug into
-the single loop in :func:`_episode`; nothing has its own copy of it.
+:func:`prepare` resolves every choice in Python (task, variant, technique, Ĥ kind,
+trainer, delay density, feature grids, seeds), turns it into integer codes and arrays and
+returns an :class:`Engine`; :func:`execute` then runs the whole run — all episodes — in
+compiled code, and :func:`run` is the two in one. Techniques (:mod:`tamerbench.combine`),
+Ĥ models (:mod:`tamerbench.hhat`), trainers (:mod:`tamerbench.trainers`) and credit
+assignment (:mod:`tamerbench.credit`) plug into the single step function :func:`_step`;
+nothing has its own copy of it. The compiled episode loop (:func:`_episode`) calls
+:func:`_step` until the episode ends, and :func:`begin_episode`, :func:`push_reward` and
+:func:`step` drive the very same functions one step at a time from Python (a person in
+the loop; ``docs/engine.md`` §Stepping a run from Python).
 
 Modes (paper §3 and §4):
 
@@ -25,13 +29,13 @@ so e.g. a technique that explores differently does not shift the start states.
 from __future__ import annotations
 
 import functools
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from typing import NamedTuple
 
 import numpy as np
 
-from tamerbench import combine, hhat
-from tamerbench._jit import kernel
+from tamerbench import combine, hhat, sarsa
+from tamerbench._jit import kernel, plain, runtime
 from tamerbench.credit import (
     NOT_READY,
     SAMPLE,
@@ -41,6 +45,7 @@ from tamerbench.credit import (
     credit_flush,
     credit_pop_ready,
     credit_push_step,
+    credit_share,
     make_credit_buffer,
     make_credit_model,
 )
@@ -52,6 +57,7 @@ from tamerbench.sarsa import (
     Learner,
     fold,
     make_learner,
+    q_values,
     q_values_slopes,
     raise_traces,
     td_update,
@@ -60,9 +66,8 @@ from tamerbench.sarsa import (
 from tamerbench.spec import MODES, RunSpec, resolve
 from tamerbench.tasks import TASK_CODES, VARIANT_CODES, env_reset, env_step, task_info
 from tamerbench.trainers.build import make_trainer
-from tamerbench.trainers.core import Trainer
+from tamerbench.trainers.core import S_ACTIVE, S_EVENTS, S_PRESSES, Trainer
 from tamerbench.trainers.diagnostics import (
-    credit_share,
     oracle_actions,
     state_sample,
     trainer_counts,
@@ -73,6 +78,7 @@ from tamerbench.trainers.events import (
     make_queue,
     queue_clear,
     queue_pop_due_judged,
+    queue_push,
     trainer_emit,
     trainer_preset,
 )
@@ -83,13 +89,8 @@ FEATURE_RANGE = {"mountain_car": (-1.0, 1.0), "cart_pole": (0.0, 1.0)}
 HHAT_BIAS = 0.1
 #: States of the fixed sample on which argmax Ĥ is compared with the oracle's greedy action.
 AGREEMENT_STATES = 256
-
-#: Per-episode record fields returned by :func:`run`, in order.
-RECORD_FIELDS = (
-    "episode", "reward", "steps", "terminated", "truncated", "capped",
-    "feedback_events", "training", "mean_beta", "agreement", "presses", "active_seconds",
-    "credit_accuracy", "oracle_agreement",
-)
+#: Most reward events a live person may push for one step.
+INBOX = 256
 
 SEQUENTIAL, SIMULTANEOUS = 0, 1
 
@@ -118,9 +119,11 @@ class LoopConfig(NamedTuple):
     beta0: float
     beta_decay: float
     cs: float
-    train_start: int
-    train_episodes: int
-    trainer: int
+    train_start: int  # 0-based first training episode (simultaneous)
+    train_episodes: int  # simultaneous window length or sequential phase 1 (0: none)
+    trainer: int  # the simulated trainer's code (TRAINER_NONE: none)
+    feedback: bool  # credit assignment runs: a learnable Ĥ and a trainer or a live person
+    live: bool  # reward events pushed from Python (:func:`push_reward`) join the queue
     elig_a: float
     elig_step_decay: float
     elig_episode_decay: float
@@ -130,21 +133,33 @@ class LoopConfig(NamedTuple):
 
 
 class Records(NamedTuple):
-    """Per-episode output arrays, filled by the compiled loop."""
+    """Per-episode output arrays, filled by the compiled loop (:func:`run`'s keys, in order)."""
 
-    reward: np.ndarray
+    episode: np.ndarray  # 1-based counted episode
+    reward: np.ndarray  # return
     steps: np.ndarray
     terminated: np.ndarray
     truncated: np.ndarray
-    capped: np.ndarray
-    feedback_events: np.ndarray
-    training: np.ndarray
-    mean_beta: np.ndarray
-    agreement: np.ndarray
+    capped: np.ndarray  # the step cap ended the episode
+    feedback_events: np.ndarray  # reward events the trainer queued
+    training: np.ndarray  # training was on for at least one step
+    mean_beta: np.ndarray  # mean over steps of the chosen action's beta
+    agreement: np.ndarray  # share of steps with argmax Ĥ = argmax Q (NaN without Ĥ)
     presses: np.ndarray
-    active_seconds: np.ndarray
-    credit_accuracy: np.ndarray
-    oracle_agreement: np.ndarray
+    active_seconds: np.ndarray  # simulated seconds the trainer was active
+    credit_accuracy: np.ndarray  # mean credit share on the judged step (NaN: no events)
+    oracle_agreement: np.ndarray  # argmax Ĥ = the oracle's on a fixed state sample
+    # sequential phase 1 (§3), one value per run repeated on every row (0 / NaN: none)
+    phase1_steps: np.ndarray  # steps trained
+    phase1_feedback_events: np.ndarray
+    phase1_presses: np.ndarray
+    phase1_active_seconds: np.ndarray
+    phase1_credit_accuracy: np.ndarray
+    phase1_oracle_agreement: np.ndarray  # of Ĥ at the end of phase 1 (frozen from then on)
+
+
+#: Per-episode record fields returned by :func:`run`, in order (the fields of :class:`Records`).
+RECORD_FIELDS = Records._fields
 
 
 class Work(NamedTuple):
@@ -186,6 +201,7 @@ class Feedback(NamedTuple):
     step_k: np.ndarray
     clock: np.ndarray  # [global step count]
     credit_log: np.ndarray  # [sum of credit shares on the judged step, events counted]
+    inbox: EventQueue  # a live person's events of the coming step (:func:`push_reward`)
 
 
 class Influence(NamedTuple):
@@ -211,6 +227,43 @@ class Human(NamedTuple):
     sample_idx: np.ndarray
     sample_val: np.ndarray
     sample_h: np.ndarray  # (n_actions,) work area
+
+
+class RunState(NamedTuple):
+    """What carries from one counted episode to the next (one-element arrays)."""
+
+    epsilon: np.ndarray  # exploration rate of the current episode
+    beta: np.ndarray  # sequential beta of the current episode
+    agreement: np.ndarray  # oracle agreement of Ĥ (refreshed after training episodes)
+    presses: np.ndarray  # trainer presses before the current episode (or phase 1)
+    active: np.ndarray  # trainer active seconds before the current episode (or phase 1)
+    phase1_steps: np.ndarray  # sequential phase 1 so far / in total
+    phase1_events: np.ndarray
+    phase1_presses: np.ndarray
+    phase1_active: np.ndarray
+    phase1_credit: np.ndarray  # credit accuracy over phase 1
+    phase1_agreement: np.ndarray  # Ĥ's oracle agreement at its end
+
+
+class Progress(NamedTuple):
+    """An episode so far: what :func:`_begin` and every :func:`_step` return.
+
+    After the last step (``done``) it is the episode's result, which :func:`_end_episode`
+    writes to the records.
+    """
+
+    action: int  # the action the next step takes
+    reward: float  # return so far
+    steps: int
+    feedback_events: int  # reward events queued by the trainer (and pushed from Python)
+    beta_sum: float  # sum over steps of the chosen action's beta
+    agree: int  # steps where argmax Ĥ = argmax Q
+    trained: int  # steps with training on
+    terminated: bool
+    truncated: bool
+    capped: bool
+    done: bool  # terminated or truncated: the episode is over
+    last_reward: float  # the environment reward of the last step
 
 
 # ----------------------------------------------------------------------------- per state
@@ -250,7 +303,7 @@ def _eligibility_betas(cfg: LoopConfig, inf: Influence, wk: Work) -> None:
         ek = rbf_active(inf.rbf_e, wk.state, eidx, evl)
     wk.k[2] = ek
     if cfg.elig_state_only:
-        wk.betas[:] = combine.elig_beta(inf.elig, eidx, evl, ek, cfg.cs, 0)
+        wk.betas[:] = combine.elig_beta(inf.elig, eidx, evl, ek, cfg.cs, plain(0))
         return
     for a in range(cfg.n_actions):
         wk.betas[a] = combine.elig_beta(inf.elig, eidx, evl, ek, cfg.cs, a * inf.rbf_e.block)
@@ -309,7 +362,7 @@ def _human_before(cfg: LoopConfig, md: Model, fb: Feedback, wk: Work, action: in
         if not np.isnan(share):
             fb.credit_log[0] += share
             fb.credit_log[1] += 1.0
-    _learn_ready(cfg, md, fb, t_now, False)
+    _learn_ready(cfg, md, fb, t_now, plain(False))
     index = credit_push_step(fb.buf, wk.state, action, t_now, training)
     if training and cfg.hhat_kind == hhat.LINEAR:  # keep the step's features for its sample
         slot = index % fb.step_k.shape[0]
@@ -329,6 +382,28 @@ def _trainer_step(fb: Feedback, wk: Work, action: int, next_state: np.ndarray,
 
 
 @kernel
+def _take_inbox(cfg: LoopConfig, fb: Feedback) -> int:
+    """A live training step: the person's events of this step join the queue (as replayed).
+
+    Called where a simulated trainer emits. Each event is one press; without a simulated
+    trainer the person's active time grows by the step, as a replay trainer's does.
+    """
+    events = 0
+    while True:
+        has, t, h, judged = queue_pop_due_judged(fb.inbox, np.inf)
+        if not has:
+            break
+        queue_push(fb.queue, t, h, judged)
+        events += 1
+    st = fb.trainer.state
+    st[S_EVENTS] += events
+    st[S_PRESSES] += events
+    if cfg.trainer == TRAINER_NONE:
+        st[S_ACTIVE] += fb.trainer.step_seconds
+    return events
+
+
+@kernel
 def _influence_step(cfg: LoopConfig, inf: Influence, wk: Work, action: int,
                     training: bool) -> None:
     """Eligibility traces grow on training steps and decay on the others (§4.1)."""
@@ -340,7 +415,7 @@ def _influence_step(cfg: LoopConfig, inf: Influence, wk: Work, action: int,
         combine.elig_decay(inf.elig, cfg.elig_step_decay)
 
 
-# ----------------------------------------------------------------------------- one episode
+# ----------------------------------------------------------------------------- one step
 
 
 @kernel
@@ -364,71 +439,177 @@ def _agree(cfg: LoopConfig, q: np.ndarray, h: np.ndarray) -> int:
 
 
 @kernel
-def _episode(cfg: LoopConfig, tech: int, rbf: RBF, lr: Learner, md: Model, fb: Feedback,
-             inf: Influence, cur: Work, nxt: Work, epsilon: float, beta_ep: float,
-             training: bool,
-             rng_env: np.random.Generator, rng_agent: np.random.Generator,
-             rng_trainer: np.random.Generator, episode: int) -> tuple:
-    """Run one episode with technique ``tech`` (TAMER in sequential phase 1).
-
-    Returns (return, steps, terminated, truncated, capped, feedback events, sum of the
-    chosen actions' beta, steps where argmax Ĥ = argmax Q).
-    """
-    human = cfg.hhat_kind != hhat.NONE
-    trainer = human and cfg.trainer != TRAINER_NONE
-    influence = human and cfg.mode == SIMULTANEOUS
+def _begin(cfg: LoopConfig, tech: int, rbf: RBF, lr: Learner, md: Model, inf: Influence,
+           cur: Work, epsilon: float, beta_ep: float, rng_env: np.random.Generator,
+           rng_agent: np.random.Generator) -> Progress:
+    """Start an episode with technique ``tech``: reset, observe, choose the first action."""
     env_reset(cfg.task, cfg.variant, cur.state, rng_env)
     _observe(cfg, rbf, lr, cur.state, cur.idx, cur.val, cur.k, cur.q, cur.slope)
-    if human:
+    if cfg.hhat_kind != hhat.NONE:
         _observe_human(cfg, md, inf, cur, beta_ep)
-    a = combine.select_action_betas(tech, cur.q, cur.h, cur.betas, epsilon, -1,
+    a = combine.select_action_betas(tech, cur.q, cur.h, cur.betas, epsilon, plain(-1),
                                     cfg.knox_ties, rng_agent, cur.scratch)
-    total, steps, events, beta_sum, agree = 0.0, 0, 0, 0.0, 0
+    return Progress(action=a, reward=0.0, steps=0, feedback_events=0, beta_sum=0.0, agree=0,
+                    trained=0, terminated=False, truncated=False, capped=False, done=False,
+                    last_reward=0.0)
+
+
+@kernel
+def _step(cfg: LoopConfig, tech: int, rbf: RBF, lr: Learner, md: Model, fb: Feedback,
+          inf: Influence, cur: Work, nxt: Work, p: Progress, epsilon: float, beta_ep: float,
+          training: bool, rng_env: np.random.Generator, rng_agent: np.random.Generator,
+          rng_trainer: np.random.Generator, episode: int) -> Progress:
+    """One step of an episode: act ``p.action`` in ``cur``, learn, choose the next action.
+
+    The next state and action are left in ``nxt`` (the caller swaps ``cur`` and ``nxt``
+    for the next step). ``training`` says whether the trainer judges this step and Ĥ
+    learns from it; ``episode`` (1-based) identifies the step for step-mode replay.
+    """
+    human = cfg.hhat_kind != hhat.NONE
+    feedback = human and cfg.feedback
+    influence = human and cfg.mode == SIMULTANEOUS
     learn = tech != combine.TAMER
-    while True:
-        q_sa = combine.td_value(tech, cur.q[a], cur.h[a], cur.betas[a])
-        beta_sum += cur.betas[a]
-        if human:
-            agree += _agree(cfg, cur.q, cur.h)
-        # outside training only pending steps and queued rewards need the credit machinery
-        if trainer and (training or fb.buf.count[0] > 0 or fb.queue.count[0] > 0):
-            _human_before(cfg, md, fb, cur, a, training)
-        for d in range(cur.state.shape[0]):
-            nxt.state[d] = cur.state[d]
-        r, terminated = env_step(cfg.task, cfg.variant, nxt.state, a, rng_env)
-        if trainer:
-            if training:
-                events += _trainer_step(fb, cur, a, nxt.state, rng_trainer, episode, steps)
-            fb.clock[0] += 1
-        if influence:
-            _influence_step(cfg, inf, cur, a, training)
-        steps += 1
-        total += r
-        capped = (not terminated) and steps >= cfg.max_steps
-        truncated = capped and not cfg.cap_terminal
-        terminated = terminated or (capped and cfg.cap_terminal)
-        delta = combine.shaped_reward(tech, r, cur.betas[a], cur.h[a]) - q_sa
+    a = p.action
+    q_sa = combine.td_value(tech, cur.q[a], cur.h[a], cur.betas[a])
+    beta_sum = p.beta_sum + cur.betas[a]
+    agree = p.agree
+    if human:
+        agree += _agree(cfg, cur.q, cur.h)
+    # outside training only pending steps and queued rewards need the credit machinery
+    if feedback and (training or fb.buf.count[0] > 0 or fb.queue.count[0] > 0):
+        _human_before(cfg, md, fb, cur, a, training)
+    for d in range(cur.state.shape[0]):
+        nxt.state[d] = cur.state[d]
+    r, terminated = env_step(cfg.task, cfg.variant, nxt.state, a, rng_env)
+    events = p.feedback_events
+    if feedback:
+        if training and cfg.trainer != TRAINER_NONE:
+            events += _trainer_step(fb, cur, a, nxt.state, rng_trainer, episode, p.steps)
+        if training and cfg.live:
+            events += _take_inbox(cfg, fb)
+        fb.clock[0] += 1
+    if influence:
+        _influence_step(cfg, inf, cur, a, training)
+    steps = p.steps + 1
+    total = p.reward + r
+    capped = (not terminated) and steps >= cfg.max_steps
+    truncated = capped and not cfg.cap_terminal
+    terminated = terminated or (capped and cfg.cap_terminal)
+    delta = combine.shaped_reward(tech, r, cur.betas[a], cur.h[a]) - q_sa
+    if learn:
+        _mark(cfg, rbf, lr, a, cur.idx, cur.val, cur.k[0])
+    trained = p.trained + int(training)
+    if terminated:
         if learn:
-            _mark(cfg, rbf, lr, a, cur.idx, cur.val, cur.k[0])
-        if terminated:
-            if learn:
-                td_update(lr, cfg.alpha * delta)
-            break
-        _observe(cfg, rbf, lr, nxt.state, nxt.idx, nxt.val, nxt.k, nxt.q, nxt.slope)
-        if human:
-            _observe_human(cfg, md, inf, nxt, beta_ep)
-        a2 = combine.select_action_betas(tech, nxt.q, nxt.h, nxt.betas, epsilon, a,
-                                         cfg.knox_ties, rng_agent, nxt.scratch)
-        if learn:
-            q_next = combine.td_value(tech, nxt.q[a2], nxt.h[a2], nxt.betas[a2])
-            ds = td_update(lr, cfg.alpha * (delta + cfg.gamma * q_next))
-            # Q(s', a') moved with the update; the next TD error needs its new value
-            nxt.q[a2] += nxt.slope[a2] * ds
-        if truncated:
-            break
+            td_update(lr, cfg.alpha * delta)
+        return Progress(action=a, reward=total, steps=steps, feedback_events=events,
+                        beta_sum=beta_sum, agree=agree, trained=trained, terminated=True,
+                        truncated=False, capped=capped, done=True, last_reward=r)
+    _observe(cfg, rbf, lr, nxt.state, nxt.idx, nxt.val, nxt.k, nxt.q, nxt.slope)
+    if human:
+        _observe_human(cfg, md, inf, nxt, beta_ep)
+    a2 = combine.select_action_betas(tech, nxt.q, nxt.h, nxt.betas, epsilon, a,
+                                     cfg.knox_ties, rng_agent, nxt.scratch)
+    if learn:
+        q_next = combine.td_value(tech, nxt.q[a2], nxt.h[a2], nxt.betas[a2])
+        ds = td_update(lr, cfg.alpha * (delta + cfg.gamma * q_next))
+        # Q(s', a') moved with the update; the next TD error needs its new value
+        nxt.q[a2] += nxt.slope[a2] * ds
+    return Progress(action=a2, reward=total, steps=steps, feedback_events=events,
+                    beta_sum=beta_sum, agree=agree, trained=trained, terminated=False,
+                    truncated=truncated, capped=capped, done=truncated, last_reward=r)
+
+
+# ----------------------------------------------------------------------------- one episode
+
+
+@kernel
+def _episode(cfg: LoopConfig, tech: int, rbf: RBF, lr: Learner, md: Model, fb: Feedback,
+             inf: Influence, cur: Work, nxt: Work, p: Progress, epsilon: float, beta_ep: float,
+             training: bool, rng_env: np.random.Generator, rng_agent: np.random.Generator,
+             rng_trainer: np.random.Generator, episode: int) -> Progress:
+    """THE episode loop: :func:`_step` from ``p`` (:func:`_begin`'s) until the episode ends."""
+    while not p.done:
+        p = _step(cfg, tech, rbf, lr, md, fb, inf, cur, nxt, p, epsilon, beta_ep, training,
+                  rng_env, rng_agent, rng_trainer, episode)
         cur, nxt = nxt, cur
-        a = a2
-    return total, steps, terminated, truncated, capped, events, beta_sum, agree
+    return p
+
+
+@kernel
+def _in_window(cfg: LoopConfig, ep: int) -> bool:
+    """Whether counted episode ``ep`` (0-based) trains: the simultaneous window (§4)."""
+    return cfg.mode == SIMULTANEOUS and cfg.train_start <= ep < cfg.train_start + \
+        cfg.train_episodes
+
+
+@kernel
+def _start_counted(cfg: LoopConfig, hu: Human, rs: RunState) -> None:
+    """Before the first counted episode: initial epsilon and Ĥ's oracle agreement."""
+    rs.epsilon[0] = cfg.epsilon
+    rs.agreement[0] = _oracle_agreement(cfg, hu)
+    if cfg.mode == SEQUENTIAL and cfg.train_episodes > 0:
+        rs.phase1_agreement[0] = rs.agreement[0]
+
+
+@kernel
+def _begin_counted(cfg: LoopConfig, rbf: RBF, lr: Learner, hu: Human, cur: Work,
+                   rs: RunState, rng_env: np.random.Generator,
+                   rng_agent: np.random.Generator, ep: int) -> Progress:
+    """Start counted episode ``ep`` (0-based): its beta, the diagnostics' baseline, reset."""
+    rs.beta[0] = combine.sequential_beta(cfg.technique, cfg.beta0, cfg.beta_decay, ep)
+    _diagnostics_start(hu.feedback, rs)
+    return _begin(cfg, cfg.technique, rbf, lr, hu.model, hu.influence, cur, rs.epsilon[0],
+                  rs.beta[0], rng_env, rng_agent)
+
+
+@kernel
+def _end_counted(cfg: LoopConfig, lr: Learner, hu: Human, rec: Records, rs: RunState,
+                 ep: int, p: Progress) -> None:
+    """After counted episode ``ep``: fold traces, decay eligibility, write its records."""
+    fold(lr, not cfg.keep_traces)
+    if cfg.mode == SIMULTANEOUS:
+        combine.elig_decay(hu.influence.elig, cfg.elig_episode_decay)
+    if p.trained > 0:  # Ĥ changes only while training is on
+        rs.agreement[0] = _oracle_agreement(cfg, hu)
+    _record(rec, ep, p, cfg.hhat_kind != hhat.NONE)
+    _record_diagnostics(rec, ep, hu.feedback, rs)
+    _record_phase1(rec, ep, rs)
+    rs.epsilon[0] *= cfg.epsilon_decay
+
+
+@kernel
+def _begin_phase1(cfg: LoopConfig, rbf: RBF, lr: Learner, hu: Human, cur: Work,
+                  rs: RunState, rng_train: np.random.Generator, first: bool) -> Progress:
+    """Start a sequential phase-1 episode: TAMER only, greedy, the training stream (§3)."""
+    if first:  # the phase's diagnostics start from here
+        _diagnostics_start(hu.feedback, rs)
+    return _begin(cfg, combine.TAMER, rbf, lr, hu.model, hu.influence, cur, 0.0, 0.0,
+                  rng_train, rng_train)
+
+
+@kernel
+def _end_phase1_episode(rs: RunState, p: Progress) -> None:
+    """Add a finished phase-1 episode to the phase's totals."""
+    rs.phase1_steps[0] += p.steps
+    rs.phase1_events[0] += p.feedback_events
+
+
+@kernel
+def _end_phase1(cfg: LoopConfig, hu: Human, rs: RunState) -> None:
+    """After phase 1: learn every pending step, drop undelivered rewards; Ĥ is then frozen.
+
+    The phase's presses, active seconds and credit accuracy go to ``rs``.
+    """
+    fb = hu.feedback
+    if cfg.feedback:
+        _learn_ready(cfg, hu.model, fb, 0.0, plain(True))
+        queue_clear(fb.queue)
+    _, presses, active = trainer_counts(fb.trainer)
+    rs.phase1_presses[0] = presses - rs.presses[0]
+    rs.phase1_active[0] = active - rs.active[0]
+    n = fb.credit_log[1]
+    rs.phase1_credit[0] = fb.credit_log[0] / n if n > 0 else np.nan
 
 
 # ----------------------------------------------------------------------------- the run
@@ -436,74 +617,76 @@ def _episode(cfg: LoopConfig, tech: int, rbf: RBF, lr: Learner, md: Model, fb: F
 
 @kernel
 def _train_phase(cfg: LoopConfig, rbf: RBF, lr: Learner, hu: Human, cur: Work, nxt: Work,
-                 rng_train: np.random.Generator, rng_trainer: np.random.Generator) -> None:
+                 rs: RunState, rng_train: np.random.Generator,
+                 rng_trainer: np.random.Generator) -> None:
     """Sequential phase 1: the trainer trains a TAMER-only agent; not counted (§3)."""
     for ep in range(cfg.train_episodes):
-        _episode(cfg, combine.TAMER, rbf, lr, hu.model, hu.feedback, hu.influence, cur, nxt,
-                 0.0, 0.0, True, rng_train, rng_train, rng_trainer, ep + 1)
-    if cfg.trainer != TRAINER_NONE:
-        _learn_ready(cfg, hu.model, hu.feedback, 0.0, True)
-        queue_clear(hu.feedback.queue)
+        p = _begin_phase1(cfg, rbf, lr, hu, cur, rs, rng_train, ep == 0)
+        p = _episode(cfg, combine.TAMER, rbf, lr, hu.model, hu.feedback, hu.influence, cur,
+                     nxt, p, 0.0, 0.0, plain(True), rng_train, rng_train, rng_trainer, ep + 1)
+        _end_phase1_episode(rs, p)
+    _end_phase1(cfg, hu, rs)
 
 
 @kernel
 def _run_episodes(cfg: LoopConfig, rbf: RBF, lr: Learner, hu: Human, cur: Work, nxt: Work,
-                  rec: Records, rng_env: np.random.Generator, rng_agent: np.random.Generator,
-                  rng_trainer: np.random.Generator, rng_train: np.random.Generator) -> None:
+                  rec: Records, rs: RunState, rng_env: np.random.Generator,
+                  rng_agent: np.random.Generator, rng_trainer: np.random.Generator,
+                  rng_train: np.random.Generator) -> None:
     """All episodes of a run, compiled; fills ``rec``."""
-    sequential = cfg.mode == SEQUENTIAL
-    if sequential:
-        _train_phase(cfg, rbf, lr, hu, cur, nxt, rng_train, rng_trainer)
-    epsilon = cfg.epsilon
-    agreement = _oracle_agreement(cfg, hu)
+    if cfg.mode == SEQUENTIAL:
+        _train_phase(cfg, rbf, lr, hu, cur, nxt, rs, rng_train, rng_trainer)
+    _start_counted(cfg, hu, rs)
     for ep in range(cfg.episodes):
-        training = (not sequential) and cfg.train_start <= ep < cfg.train_start + \
-            cfg.train_episodes
-        beta_ep = combine.sequential_beta(cfg.technique, cfg.beta0, cfg.beta_decay, ep)
-        before = _diagnostics_start(hu.feedback)
-        out = _episode(cfg, cfg.technique, rbf, lr, hu.model, hu.feedback, hu.influence, cur,
-                       nxt, epsilon, beta_ep, training, rng_env, rng_agent, rng_trainer, ep + 1)
-        fold(lr, not cfg.keep_traces)
-        if not sequential:
-            combine.elig_decay(hu.influence.elig, cfg.elig_episode_decay)
-        if training:  # Ĥ changes only while training is on
-            agreement = _oracle_agreement(cfg, hu)
-        _record(rec, ep, out, training, cfg.hhat_kind != hhat.NONE)
-        _record_diagnostics(rec, ep, hu.feedback, before, agreement)
-        epsilon *= cfg.epsilon_decay
+        p = _begin_counted(cfg, rbf, lr, hu, cur, rs, rng_env, rng_agent, ep)
+        p = _episode(cfg, cfg.technique, rbf, lr, hu.model, hu.feedback, hu.influence, cur,
+                     nxt, p, rs.epsilon[0], rs.beta[0], _in_window(cfg, ep), rng_env,
+                     rng_agent, rng_trainer, ep + 1)
+        _end_counted(cfg, lr, hu, rec, rs, ep, p)
 
 
 @kernel
-def _record(rec: Records, ep: int, out: tuple, training: bool, has_hhat: bool) -> None:
-    total, steps, term, trunc, capped, events, beta_sum, agree = out
-    rec.reward[ep] = total
-    rec.steps[ep] = steps
-    rec.terminated[ep] = term
-    rec.truncated[ep] = trunc
-    rec.capped[ep] = capped
-    rec.feedback_events[ep] = events
-    rec.training[ep] = training
-    rec.mean_beta[ep] = beta_sum / steps
-    rec.agreement[ep] = agree / steps if has_hhat else np.nan
+def _record(rec: Records, ep: int, p: Progress, has_hhat: bool) -> None:
+    rec.reward[ep] = p.reward
+    rec.steps[ep] = p.steps
+    rec.terminated[ep] = p.terminated
+    rec.truncated[ep] = p.truncated
+    rec.capped[ep] = p.capped
+    rec.feedback_events[ep] = p.feedback_events
+    rec.training[ep] = p.trained > 0
+    rec.mean_beta[ep] = p.beta_sum / p.steps
+    rec.agreement[ep] = p.agree / p.steps if has_hhat else np.nan
 
 
 @kernel
-def _diagnostics_start(fb: Feedback) -> tuple[int, int, float]:
+def _diagnostics_start(fb: Feedback, rs: RunState) -> None:
     """Trainer totals at an episode's start; the credit log restarts."""
     fb.credit_log[:] = 0.0
-    return trainer_counts(fb.trainer)
+    _, presses, active = trainer_counts(fb.trainer)
+    rs.presses[0] = presses
+    rs.active[0] = active
 
 
 @kernel
-def _record_diagnostics(rec: Records, ep: int, fb: Feedback, before: tuple[int, int, float],
-                        agreement: float) -> None:
+def _record_diagnostics(rec: Records, ep: int, fb: Feedback, rs: RunState) -> None:
     """Presses, active seconds, credit accuracy and oracle agreement of episode ``ep``."""
     _, presses, active = trainer_counts(fb.trainer)
-    rec.presses[ep] = presses - before[1]
-    rec.active_seconds[ep] = active - before[2]
+    rec.presses[ep] = presses - rs.presses[0]
+    rec.active_seconds[ep] = active - rs.active[0]
     n = fb.credit_log[1]
     rec.credit_accuracy[ep] = fb.credit_log[0] / n if n > 0 else np.nan
-    rec.oracle_agreement[ep] = agreement
+    rec.oracle_agreement[ep] = rs.agreement[0]
+
+
+@kernel
+def _record_phase1(rec: Records, ep: int, rs: RunState) -> None:
+    """The run's sequential phase-1 diagnostics, on the row of episode ``ep``."""
+    rec.phase1_steps[ep] = rs.phase1_steps[0]
+    rec.phase1_feedback_events[ep] = rs.phase1_events[0]
+    rec.phase1_presses[ep] = rs.phase1_presses[0]
+    rec.phase1_active_seconds[ep] = rs.phase1_active[0]
+    rec.phase1_credit_accuracy[ep] = rs.phase1_credit[0]
+    rec.phase1_oracle_agreement[ep] = rs.phase1_agreement[0]
 
 
 @kernel
@@ -559,7 +742,7 @@ def _same_grid(spec: RunSpec, n: int, rel_width: float) -> bool:
     return (n, rel_width) == (spec.sarsa.rbf_per_dim, spec.sarsa.rel_width)
 
 
-def _loop_config(spec: RunSpec) -> LoopConfig:
+def _loop_config(spec: RunSpec, live: bool = False) -> LoopConfig:
     s, el = spec.sarsa, spec.eligibility
     mode = {"replacing": REPLACING, "accumulating": ACCUMULATING}
     if s.traces not in mode:
@@ -567,39 +750,74 @@ def _loop_config(spec: RunSpec) -> LoopConfig:
     if spec.mode not in MODES:
         raise ValueError(f"mode: {spec.mode!r}; allowed: {', '.join(MODES)}")
     kind = hhat.KIND_CODES[spec.hhat.kind] if uses_hhat(spec) else hhat.NONE
-    trainer = trainer_preset(spec.trainer.preset)[0] if kind in (hhat.LINEAR, hhat.KNN) \
-        else TRAINER_NONE
+    learnable = kind in (hhat.LINEAR, hhat.KNN)
+    trainer = trainer_preset(spec.trainer.preset)[0] if learnable else TRAINER_NONE
     sim = spec.mode == "simultaneous"
     f = float
     return LoopConfig(
-        TASK_CODES[spec.task], VARIANT_CODES[spec.variant], task_info(spec.task).n_actions,
-        int(spec.episodes), int(spec.max_steps), bool(spec.cap_terminal), f(s.alpha),
-        f(s.gamma), f(s.epsilon), f(s.epsilon_decay), mode[s.traces],
-        s.traces == "replacing" and bool(s.zero_other_traces), bool(s.knox), bool(s.knox),
-        combine.TECHNIQUE_CODES[spec.technique], SIMULTANEOUS if sim else SEQUENTIAL, kind,
-        f(spec.hhat.lr), f(spec.beta), f(spec.beta_decay), f(spec.cs),
-        int(spec.train_start) - 1, int(spec.train_episodes) if (sim or has_phase1(spec)) else 0,
-        trainer, f(el.a), f(el.step_decay), f(el.episode_decay),
-        spec.technique == "control_sharing",
-        _same_grid(spec, spec.hhat.rbf_per_dim, spec.hhat.rel_width),
-        _same_grid(spec, el.rbf_per_dim, el.rel_width),
+        task=TASK_CODES[spec.task], variant=VARIANT_CODES[spec.variant],
+        n_actions=task_info(spec.task).n_actions, episodes=int(spec.episodes),
+        max_steps=int(spec.max_steps), cap_terminal=bool(spec.cap_terminal),
+        alpha=f(s.alpha), gamma=f(s.gamma), epsilon=f(s.epsilon),
+        epsilon_decay=f(s.epsilon_decay), trace_mode=mode[s.traces],
+        zero_other_traces=s.traces == "replacing" and bool(s.zero_other_traces),
+        keep_traces=bool(s.knox), knox_ties=bool(s.knox),
+        technique=combine.TECHNIQUE_CODES[spec.technique],
+        mode=SIMULTANEOUS if sim else SEQUENTIAL, hhat_kind=kind, hhat_lr=f(spec.hhat.lr),
+        beta0=f(spec.beta), beta_decay=f(spec.beta_decay), cs=f(spec.cs),
+        train_start=int(spec.train_start) - 1,
+        train_episodes=int(spec.train_episodes) if (sim or has_phase1(spec)) else 0,
+        trainer=trainer, feedback=learnable and (trainer != TRAINER_NONE or live), live=live,
+        elig_a=f(el.a), elig_step_decay=f(el.step_decay),
+        elig_episode_decay=f(el.episode_decay),
+        elig_state_only=spec.technique == "control_sharing",
+        h_shares_q_features=_same_grid(spec, spec.hhat.rbf_per_dim, spec.hhat.rel_width),
+        e_shares_q_features=_same_grid(spec, el.rbf_per_dim, el.rel_width),
     )
 
 
 def _make_work(spec: RunSpec, rbf: RBF, rbf_h: RBF, rbf_e: RBF, n_actions: int) -> Work:
     dim = task_info(spec.task).obs_dim
     m = max(rbf.max_active, rbf_h.max_active, rbf_e.max_active)
-    return Work(np.zeros(dim), np.zeros(m, np.int64), np.zeros(m), np.zeros(m, np.int64),
-                np.zeros(m), np.zeros(m, np.int64), np.zeros(m), np.zeros(3, np.int64),
-                np.zeros(n_actions), np.zeros(n_actions), np.zeros(n_actions),
-                np.zeros(n_actions), np.zeros(n_actions))
+
+    def feats() -> tuple[np.ndarray, np.ndarray]:
+        return np.zeros(m, np.int64), np.zeros(m)
+
+    (idx, val), (h_idx, h_val), (e_idx, e_val) = feats(), feats(), feats()
+    return Work(state=np.zeros(dim), idx=idx, val=val, h_idx=h_idx, h_val=h_val, e_idx=e_idx,
+                e_val=e_val, k=np.zeros(3, np.int64), q=np.zeros(n_actions),
+                h=np.zeros(n_actions), betas=np.zeros(n_actions), scratch=np.zeros(n_actions),
+                slope=np.zeros(n_actions))
 
 
 def _make_records(n: int) -> Records:
-    return Records(np.zeros(n), np.zeros(n, np.int64), np.zeros(n, np.bool_),
-                   np.zeros(n, np.bool_), np.zeros(n, np.bool_), np.zeros(n, np.int64),
-                   np.zeros(n, np.bool_), np.zeros(n), np.zeros(n), np.zeros(n, np.int64),
-                   np.zeros(n), np.zeros(n), np.zeros(n))
+    def i() -> np.ndarray:
+        return np.zeros(n, np.int64)
+
+    def b() -> np.ndarray:
+        return np.zeros(n, np.bool_)
+
+    def f() -> np.ndarray:
+        return np.zeros(n)
+
+    return Records(episode=np.arange(1, n + 1, dtype=np.int64), reward=f(), steps=i(),
+                   terminated=b(), truncated=b(), capped=b(), feedback_events=i(),
+                   training=b(), mean_beta=f(), agreement=f(), presses=i(),
+                   active_seconds=f(), credit_accuracy=f(), oracle_agreement=f(),
+                   phase1_steps=i(), phase1_feedback_events=i(), phase1_presses=i(),
+                   phase1_active_seconds=f(), phase1_credit_accuracy=f(),
+                   phase1_oracle_agreement=f())
+
+
+def _make_run_state() -> RunState:
+    def i() -> np.ndarray:
+        return np.zeros(1, np.int64)
+
+    nan = np.full(1, np.nan)
+    return RunState(epsilon=np.zeros(1), beta=np.zeros(1), agreement=np.zeros(1),
+                    presses=i(), active=np.zeros(1), phase1_steps=i(), phase1_events=i(),
+                    phase1_presses=i(), phase1_active=np.zeros(1), phase1_credit=nan.copy(),
+                    phase1_agreement=nan.copy())
 
 
 def _hhat_weights(spec: RunSpec, rbf_h: RBF, n_actions: int) -> np.ndarray:
@@ -608,27 +826,40 @@ def _hhat_weights(spec: RunSpec, rbf_h: RBF, n_actions: int) -> np.ndarray:
     return hhat.make_linear(rbf_h, n_actions, spec.hhat.init_weight)
 
 
-def _make_human(spec: RunSpec, cfg: LoopConfig, rbf_h: RBF, rbf_e: RBF) -> Human:
+def _knn_capacity(cfg: LoopConfig, live: bool) -> int:
+    """Most samples per action a k-NN Ĥ can receive: every step a run may train on."""
+    if cfg.hhat_kind != hhat.KNN:
+        return 0
+    episodes = cfg.train_episodes + (cfg.episodes if live else 0)
+    return episodes * cfg.max_steps
+
+
+def _make_human(spec: RunSpec, cfg: LoopConfig, rbf_h: RBF, rbf_e: RBF,
+                live: bool = False) -> Human:
     info = task_info(spec.task)
-    n_train = cfg.train_episodes * cfg.max_steps if cfg.hhat_kind == hhat.KNN else 0
     preset = spec.trainer.preset if cfg.trainer != TRAINER_NONE else "none"
     trainer = make_trainer(replace(spec.trainer, preset=preset), spec.task, spec.variant,
                            step_seconds=spec.credit.step_seconds, oracle_dir=ORACLE_DIR,
-                           seed=child_seed(spec, "knowledge"))
+                           seed=child_seed(spec, "knowledge"), sarsa_q=sarsa_q_table)
     credit = make_credit_model(spec.credit)
     sample, ref = _agreement_sample(spec.task, spec.variant) if uses_hhat(spec) else _NO_SAMPLE
     e_size = rbf_e.n_state if cfg.elig_state_only else cfg.n_actions * rbf_e.block
-    model = Model(rbf_h, _hhat_weights(spec, rbf_h, cfg.n_actions),
-                  hhat.make_knn(cfg.n_actions, info.low, info.high, n_train))
+    model = Model(rbf_h=rbf_h, w_h=_hhat_weights(spec, rbf_h, cfg.n_actions),
+                  knn=hhat.make_knn(cfg.n_actions, info.low, info.high,
+                                    _knn_capacity(cfg, live)))
     buf = make_credit_buffer(credit, info.obs_dim)
     slots = buf.t_start.shape[0]
     m = rbf_h.max_active if cfg.hhat_kind == hhat.LINEAR else 1  # Ĥ features per pending step
-    feedback = Feedback(trainer, make_queue(256), credit, buf, np.zeros(info.obs_dim),
-                        np.zeros((slots, m), np.int64), np.zeros((slots, m)),
-                        np.zeros(slots, np.int64), np.zeros(1, np.int64), np.zeros(2))
+    feedback = Feedback(trainer=trainer, queue=make_queue(256), credit=credit, buf=buf,
+                        sample_state=np.zeros(info.obs_dim),
+                        step_idx=np.zeros((slots, m), np.int64), step_val=np.zeros((slots, m)),
+                        step_k=np.zeros(slots, np.int64), clock=np.zeros(1, np.int64),
+                        credit_log=np.zeros(2), inbox=make_queue(INBOX if live else 1))
     ptr, idx, val = _sample_features(spec, sample.shape[0], cfg.hhat_kind == hhat.KNN)
-    return Human(model, feedback, Influence(rbf_e, combine.make_eligibility(e_size)), sample,
-                 ref, ptr, idx, val, np.zeros(cfg.n_actions))
+    influence = Influence(rbf_e=rbf_e, elig=combine.make_eligibility(e_size))
+    return Human(model=model, feedback=feedback, influence=influence, sample=sample,
+                 sample_ref=ref, sample_ptr=ptr, sample_idx=idx, sample_val=val,
+                 sample_h=np.zeros(cfg.n_actions))
 
 
 _NO_SAMPLE = (np.zeros((0, 1)), np.zeros(0, np.int64))
@@ -689,20 +920,262 @@ def initial_weights(spec: RunSpec, rbf: RBF, n_actions: int) -> np.ndarray:
     return w
 
 
-def run(spec: RunSpec) -> dict[str, np.ndarray]:
-    """Execute one run; return per-episode arrays named by :data:`RECORD_FIELDS`."""
+# ----------------------------------------------------------------------------- public API
+
+
+@dataclass
+class Engine:
+    """A prepared run: every structure the compiled loop reads and writes, and where it is.
+
+    Made by :func:`prepare`; run whole by :func:`execute`, or one step at a time by
+    :func:`begin_episode` / :func:`step` (``docs/engine.md`` §Stepping a run from Python).
+    The fields are the loop's own structures; read them, but change them only through
+    the functions of this module.
+    """
+
+    spec: RunSpec  # resolved
+    cfg: LoopConfig
+    rbf: RBF  # Q's feature grid
+    learner: Learner
+    human: Human
+    cur: Work
+    nxt: Work
+    records: Records
+    state: RunState
+    rng_env: np.random.Generator
+    rng_agent: np.random.Generator
+    rng_trainer: np.random.Generator
+    rng_train: np.random.Generator
+    live: bool = False
+    #: Sequential phase-1 episodes still to run (stepping only; ``execute`` runs them all).
+    phase1_left: int = 0
+    #: Counted episodes finished (stepping only).
+    episode: int = 0
+    #: The current episode's progress (``None`` between episodes).
+    progress: Progress | None = None
+    #: The current episode is a sequential phase-1 episode.
+    in_phase1: bool = False
+    executed: bool = False
+
+
+def prepare(spec: RunSpec, *, live: bool = False) -> Engine:
+    """Resolve ``spec`` and build every structure of its run (nothing is executed yet).
+
+    ``live = True`` prepares the run for :func:`step` with reward events pushed from
+    Python (:func:`push_reward`): credit assignment runs even without a simulated trainer,
+    and a k-NN Ĥ has room for a sample from every step.
+    """
     spec = resolve(spec)
-    cfg = _loop_config(spec)
+    cfg = _loop_config(spec, live)
     rbf = q_grid(spec)
     rbf_h = _grid(spec, spec.hhat.rbf_per_dim, spec.hhat.rel_width, HHAT_BIAS)
     rbf_e = _grid(spec, spec.eligibility.rbf_per_dim, spec.eligibility.rel_width, 0.0)
     lr = make_learner(initial_weights(spec, rbf, cfg.n_actions), cfg.gamma * spec.sarsa.lam)
-    hu = _make_human(spec, cfg, rbf_h, rbf_e)
+    hu = _make_human(spec, cfg, rbf_h, rbf_e, live)
     cur, nxt = (_make_work(spec, rbf, rbf_h, rbf_e, cfg.n_actions) for _ in range(2))
-    rec = _make_records(spec.episodes)
     g = generators(spec)
-    _run_episodes(cfg, rbf, lr, hu, cur, nxt, rec, g["env"], g["agent"], g["trainer"],
-                  g["train"])
-    out = {"episode": np.arange(1, spec.episodes + 1, dtype=np.int64)}
-    out.update(rec._asdict())
+    return Engine(spec=spec, cfg=cfg, rbf=rbf, learner=lr, human=hu, cur=cur, nxt=nxt,
+                  records=_make_records(spec.episodes), state=_make_run_state(),
+                  rng_env=g["env"], rng_agent=g["agent"], rng_trainer=g["trainer"],
+                  rng_train=g["train"], live=live,
+                  phase1_left=cfg.train_episodes if cfg.mode == SEQUENTIAL else 0)
+
+
+def _claim(engine: Engine) -> None:
+    if engine.executed or engine.progress is not None or engine.episode > 0:
+        raise RuntimeError("execute: this Engine has already run; prepare a new one")
+    engine.executed = True
+
+
+def execute(engine: Engine) -> Records:
+    """Run every episode of a fresh :class:`Engine` in compiled code; return its records."""
+    _claim(engine)
+    e = engine
+    _run_episodes(e.cfg, e.rbf, e.learner, e.human, e.cur, e.nxt, e.records, e.state,
+                  e.rng_env, e.rng_agent, e.rng_trainer, e.rng_train)
+    e.episode = e.cfg.episodes
+    e.phase1_left = 0
+    return e.records
+
+
+def weights(engine: Engine) -> np.ndarray:
+    """Q's current weight vector (a copy), on the grid ``engine.rbf``."""
+    return sarsa.weights(engine.learner)
+
+
+def hhat_weights(engine: Engine) -> np.ndarray:
+    """Ĥ's linear weights (a copy; meaningful for a linear or fixed Ĥ)."""
+    return engine.human.model.w_h.copy()
+
+
+def records_dict(records: Records) -> dict[str, np.ndarray]:
+    """The records as a dict of arrays named by :data:`RECORD_FIELDS`."""
+    return records._asdict()
+
+
+def run(spec: RunSpec) -> dict[str, np.ndarray]:
+    """Execute one run; return per-episode arrays named by :data:`RECORD_FIELDS`."""
+    return records_dict(execute(prepare(spec)))
+
+
+def sarsa_q_table(task: str, variant: str, episodes: int, seed: int,
+                  points: np.ndarray) -> np.ndarray:
+    """Q at every row of ``points`` of the task's default SARSA(λ) after ``episodes`` episodes.
+
+    The learner behind a trainer's partial knowledge (``trainer.knowledge = "partial"``):
+    the run setup hands this function to :func:`tamerbench.trainers.build.make_trainer`.
+    """
+    engine = prepare(RunSpec(task=task, variant=variant, technique="sarsa",
+                             episodes=int(episodes), seed=int(seed)))
+    execute(engine)
+    return linear_q_table(engine.rbf, weights(engine), engine.cfg.n_actions, points)
+
+
+def linear_q_table(rbf: RBF, w: np.ndarray, n_actions: int, points: np.ndarray) -> np.ndarray:
+    """Q of linear weights ``w`` on RBF state-action features at every row of ``points``."""
+    return _q_table(rbf, make_learner(w, 0.0), n_actions, np.ascontiguousarray(points))
+
+
+@runtime  # allocates; called from Python
+def _q_table(rbf: RBF, lr: Learner, n_actions: int, points: np.ndarray) -> np.ndarray:
+    idx = np.zeros(rbf.max_active, np.int64)
+    val = np.zeros(rbf.max_active)
+    out = np.zeros((points.shape[0], n_actions))
+    for i in range(points.shape[0]):
+        k = rbf_active(rbf, points[i], idx, val)
+        q_values(lr, rbf.block, rbf.n_state, rbf.bias, n_actions, idx, val, k, out[i])
     return out
+
+
+# ----------------------------------------------------------------------------- stepping
+
+
+class StepInfo(NamedTuple):
+    """What one :func:`step` did (copies; the engine's buffers move on)."""
+
+    episode: int  # 1-based; phase-1 episodes count separately (``phase1``)
+    phase1: bool  # a sequential phase-1 (TAMER-only training) episode
+    step: int  # 0-based step within the episode
+    t: float  # simulated time at the step's start (seconds)
+    state: np.ndarray  # the state acted in
+    action: int
+    reward: float  # the environment's reward
+    terminated: bool
+    truncated: bool
+    done: bool
+    training: bool
+    beta: float  # beta of the chosen action (0 for SARSA and TAMER)
+    q: np.ndarray  # Q of every action at ``state``
+    h: np.ndarray  # Ĥ of every action at ``state`` (zeros without Ĥ)
+    greedy_q: int  # argmax Q (first index on ties)
+    by_hhat: bool  # the chosen action is not argmax Q (Ĥ or exploration chose it)
+    records: dict[str, float] | None  # the finished counted episode's records (at its end)
+
+
+def sim_time(engine: Engine) -> float:
+    """The simulated clock (seconds): steps taken with the credit machinery on x step length."""
+    return float(engine.human.feedback.clock[0]) * engine.spec.credit.step_seconds
+
+
+def default_training(engine: Engine) -> bool:
+    """Training of the current (or next) episode by the spec: phase 1 or the simultaneous window."""
+    if engine.phase1_left > 0 or engine.in_phase1:
+        return True
+    return bool(_in_window(engine.cfg, engine.episode))
+
+
+def begin_episode(engine: Engine) -> None:
+    """Start the next episode (sequential phase 1 first, then the counted ones)."""
+    e = engine
+    if e.executed:
+        raise RuntimeError("begin_episode: this Engine was executed; prepare a new one")
+    if e.progress is not None:
+        raise RuntimeError("begin_episode: the current episode has not ended")
+    hu = e.human
+    if e.phase1_left > 0:
+        e.in_phase1 = True
+        first = e.phase1_left == e.cfg.train_episodes
+        e.progress = _begin_phase1(e.cfg, e.rbf, e.learner, hu, e.cur, e.state, e.rng_train,
+                                   first)
+        return
+    if e.episode >= e.cfg.episodes:
+        raise RuntimeError(f"begin_episode: all {e.cfg.episodes} episodes have run")
+    if e.episode == 0:
+        _start_counted(e.cfg, hu, e.state)
+    e.progress = _begin_counted(e.cfg, e.rbf, e.learner, hu, e.cur, e.state, e.rng_env,
+                                e.rng_agent, e.episode)
+
+
+def push_reward(engine: Engine, t: float, value: float) -> None:
+    """Hand a person's reward event ``value`` at simulated time ``t`` (seconds) to the run.
+
+    Push the events given during the coming step (``t`` within ``[sim_time(engine),
+    sim_time(engine) + step_seconds)``) before calling :func:`step`. The step queues them
+    where a simulated trainer emits, exactly as the replay trainer queues a time-mode log
+    (delivered at ``t``, judged time unknown), and only if training is on for that step:
+    otherwise they are dropped, as replay drops them. Each is one event and one press.
+    """
+    e = engine
+    if not e.live:
+        raise RuntimeError("push_reward: prepare the run with prepare(spec, live=True)")
+    if not e.cfg.feedback:
+        raise RuntimeError("push_reward: this run has no Ĥ that learns from rewards "
+                           "(hhat.kind must be linear or knn, technique not sarsa)")
+    if not np.isfinite(t) or not np.isfinite(value):
+        raise ValueError(f"push_reward: time and value must be finite, got {t!r}, {value!r}")
+    inbox = e.human.feedback.inbox
+    if inbox.count[0] >= inbox.t.shape[0]:
+        raise ValueError(f"push_reward: more than {INBOX} events in one step")
+    queue_push(inbox, float(t), float(value), np.nan)
+
+
+def step(engine: Engine, training: bool | None = None) -> StepInfo:
+    """Take one step of the current episode (:func:`_step`, the compiled loop's own).
+
+    ``training`` switches training on or off for this step (``None``: the spec's schedule,
+    :func:`default_training`). At the episode's end the counted episode's records are
+    written (as :func:`execute` writes them) and returned in :attr:`StepInfo.records`.
+    """
+    e = engine
+    if e.progress is None:
+        raise RuntimeError("step: no episode is running (begin_episode first)")
+    train = default_training(e) if training is None else bool(training)
+    p, cfg, hu, cur = e.progress, e.cfg, e.human, e.cur
+    if e.in_phase1:
+        tech, eps, beta, rng_env, rng_agent = combine.TAMER, 0.0, 0.0, e.rng_train, e.rng_train
+        episode = cfg.train_episodes - e.phase1_left + 1
+    else:
+        tech, eps, beta = cfg.technique, float(e.state.epsilon[0]), float(e.state.beta[0])
+        rng_env, rng_agent, episode = e.rng_env, e.rng_agent, e.episode + 1
+    t, a = sim_time(e), int(p.action)
+    state, q, h = cur.state.copy(), cur.q.copy(), cur.h.copy()
+    chosen_beta = float(cur.betas[a])
+    p = _step(cfg, tech, e.rbf, e.learner, hu.model, hu.feedback, hu.influence, cur, e.nxt,
+              p, eps, beta, train, rng_env, rng_agent, e.rng_trainer, episode)
+    queue_clear(hu.feedback.inbox)  # events of an untrained step are dropped
+    e.cur, e.nxt = e.nxt, e.cur
+    e.progress = p
+    greedy = int(np.argmax(q))
+    phase1 = e.in_phase1
+    rec = _end_episode(e, p) if p.done else None
+    return StepInfo(episode=episode, phase1=phase1, step=int(p.steps) - 1, t=t,
+                    state=state, action=a, reward=float(p.last_reward),
+                    terminated=bool(p.terminated), truncated=bool(p.truncated),
+                    done=bool(p.done), training=train, beta=chosen_beta, q=q, h=h,
+                    greedy_q=greedy, by_hhat=a != greedy, records=rec)
+
+
+def _end_episode(e: Engine, p: Progress) -> dict[str, float] | None:
+    """Close the finished episode as the compiled loop does; the counted one's records."""
+    e.progress = None
+    if e.in_phase1:
+        e.in_phase1 = False
+        e.phase1_left -= 1
+        _end_phase1_episode(e.state, p)
+        if e.phase1_left == 0:
+            _end_phase1(e.cfg, e.human, e.state)
+        return None
+    ep = e.episode
+    _end_counted(e.cfg, e.learner, e.human, e.records, e.state, ep, p)
+    e.episode += 1
+    return {name: getattr(e.records, name)[ep].item() for name in RECORD_FIELDS}

@@ -19,7 +19,7 @@ def test_records_bit_identical(name: str, stored: dict[str, np.ndarray]) -> None
         pytest.skip(f"original Ĥ models not found at {HHAT_DIR} (../shared/data/knox-mc-hhat)")
     expected = {k.split("/", 1)[1]: v for k, v in stored.items() if k.startswith(name + "/")}
     got = records(CASES[name])
-    assert sorted(got) == sorted(expected)
+    assert set(expected) <= set(got)  # fields added since the fixture are not compared
     for key, value in expected.items():
         assert got[key].dtype == value.dtype, key
         np.testing.assert_array_equal(got[key], value, err_msg=f"{name}: {key}")

@@ -19,7 +19,7 @@ def test_digest_changes_with_any_source_file(tmp_path):
 def test_cache_folder_is_keyed_by_the_source(tmp_path):
     env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
     env["XDG_CACHE_HOME"] = str(tmp_path)
-    code = ("import tamerbench, numba.core.config as c; "
+    code = ("import tamerbench._jit, numba.core.config as c; "
             "from tamerbench._numba_cache import source_digest; "
             "print(c.CACHE_DIR, source_digest())")
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
@@ -30,7 +30,7 @@ def test_cache_folder_is_keyed_by_the_source(tmp_path):
 
 def test_numba_cache_dir_wins(tmp_path):
     env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "mine"))
-    code = "import tamerbench, numba.core.config as c; print(c.CACHE_DIR)"
+    code = "import tamerbench._jit, numba.core.config as c; print(c.CACHE_DIR)"
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
                          check=True)
     assert out.stdout.strip() == str(tmp_path / "mine")

@@ -16,6 +16,7 @@ import pytest
 from gymnasium.utils import seeding
 from gymnasium.utils.env_checker import check_env
 
+from tamerbench.gym_ids import SIMULATOR_IDS
 from tamerbench.spec import VARIANT_DEFAULTS
 from tamerbench.tasks import (
     TASK_CODES,
@@ -25,7 +26,6 @@ from tamerbench.tasks import (
     task_info,
 )
 from tamerbench.tasks.cart_pole import THETA_THRESHOLD, cp_reset, cp_step
-from tamerbench.tasks.envs import SIMULATOR_IDS
 from tamerbench.tasks.mountain_car import mc_step
 
 GYM = VARIANT_CODES["gym"]
@@ -166,7 +166,7 @@ def test_check_env(env_id):
 
 
 def test_registration_is_idempotent():
-    from tamerbench.tasks.envs import register_envs
+    from tamerbench.gym_ids import register_envs
 
     register_envs()
     register_envs()

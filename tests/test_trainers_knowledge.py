@@ -10,7 +10,13 @@ import numpy as np
 import pytest
 
 from tamerbench import trainers
-from tamerbench.credit import credit_apply_event, credit_model, credit_push_step, make_credit_buffer
+from tamerbench.credit import (
+    credit_apply_event,
+    credit_model,
+    credit_push_step,
+    credit_share,
+    make_credit_buffer,
+)
 from tamerbench.errors import UserError
 from tamerbench.oracles import Oracle, oracle_q, save_oracle
 from tamerbench.spec import TrainerParams
@@ -20,7 +26,6 @@ from tamerbench.trainers import events as ev
 from tamerbench.trainers.build import make_trainer
 from tamerbench.trainers.diagnostics import (
     agreement,
-    credit_share,
     oracle_actions,
     state_sample,
     trainer_counts,
@@ -155,9 +160,12 @@ def test_make_trainer_builds_each_kind(tmp_path):
 @pytest.mark.slow
 def test_partial_knowledge_from_a_short_sarsa_run(tmp_path):
     save_oracle(tmp_path / "mountain_car-rl-library", mc_like_oracle(), {"method": "test"})
+    from tamerbench.run import sarsa_q_table
+
     p = TrainerParams(preset="novice", partial_episodes=3)
-    a = make_trainer(p, "mountain_car", "rl-library", oracle_dir=tmp_path, seed=1)
-    b = make_trainer(p, "mountain_car", "rl-library", oracle_dir=tmp_path, seed=1)
+    kw = dict(oracle_dir=tmp_path, seed=1, sarsa_q=sarsa_q_table)
+    a = make_trainer(p, "mountain_car", "rl-library", **kw)
+    b = make_trainer(p, "mountain_car", "rl-library", **kw)
     assert a.knowledge.q.shape == (41 * 41, 3) and np.array_equal(a.knowledge.q, b.knowledge.q)
     assert np.ptp(a.knowledge.q) > 0  # learning moved Q away from the constant start
 

@@ -10,9 +10,7 @@ from __future__ import annotations
 import argparse
 import base64
 import html
-import os
 import re
-import secrets
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -21,6 +19,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from tamerbench.atomic import atomic_write
 from tamerbench.errors import UserError
 from tamerbench.report import claims, figures, stats
 
@@ -316,19 +315,6 @@ def _provenance(doc: Doc, manifest: Mapping[str, Any]) -> None:
     doc.pre(str(manifest.get("study_text", "")), "toml")
 
 
-def _write_atomic(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` via a temporary file in the same folder and ``os.replace``."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
-    try:
-        with open(tmp, "xb") as f:
-            f.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def render(episodes: pd.DataFrame, manifest: Mapping[str, Any], band: str = "ci",
            end_window: int | Mapping[str, int] | None = None, alpha: float = 0.05,
            seed: int = 0) -> Doc:
@@ -365,10 +351,10 @@ def build_report(episodes: pd.DataFrame, manifest: Mapping[str, Any], out: str |
     out = Path(out)
     doc = render(episodes, manifest, **options)
     for name, png in doc.figures.items():
-        _write_atomic(out / "figures" / name, png)
-    _write_atomic(out / "report.md", "\n".join(doc.md).encode())
+        atomic_write(out / "figures" / name, png)
+    atomic_write(out / "report.md", "\n".join(doc.md).encode())
     title = f"tamerbench report: {manifest.get('study', '?')}"
-    _write_atomic(out / "report.html", doc.html_page(title).encode())
+    atomic_write(out / "report.html", doc.html_page(title).encode())
     return out
 
 

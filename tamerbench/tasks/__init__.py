@@ -8,8 +8,7 @@ Variants (REFERENCE.md §Dynamics):
 
 The engine's compiled loop calls :func:`env_reset` and :func:`env_step` with the integer
 codes of :data:`TASK_CODES` and :data:`VARIANT_CODES`. These kernels are pure dynamics: the
-step cap (``tamerbench.spec.VARIANT_DEFAULTS``) is applied by the caller. Importing this
-package registers the gymnasium ids of :mod:`tamerbench.tasks.envs`.
+step cap (``tamerbench.spec.VARIANT_DEFAULTS``) is applied by the caller.
 """
 
 from __future__ import annotations
@@ -20,7 +19,6 @@ import numpy as np
 
 from tamerbench._jit import kernel
 from tamerbench.tasks.cart_pole import CP_FORCE_NOISE, THETA_THRESHOLD, cp_reset, cp_step
-from tamerbench.tasks.envs import register_envs
 from tamerbench.tasks.mountain_car import mc_reset, mc_step
 
 TASK_CODES = {"mountain_car": 0, "cart_pole": 1}
@@ -115,4 +113,3 @@ def env_step(
     raise ValueError("unknown task code")
 
 
-register_envs()

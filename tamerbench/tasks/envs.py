@@ -1,6 +1,6 @@
 """gymnasium Env classes over the same compiled kernels as the engine, and their ids.
 
-Registered ids (by :func:`register_envs`, called when :mod:`tamerbench.tasks` is imported):
+Registered ids (by :func:`tamerbench.gym_ids.register_envs`, called by ``import tamerbench``):
 
 - ``tamerbench/MountainCar-rllib-v0``, ``tamerbench/MountainCar-gym-v0``
 - ``tamerbench/CartPole-rllib-v0``, ``tamerbench/CartPole-gym-v0``
@@ -24,20 +24,6 @@ from gymnasium import logger, spaces
 
 from tamerbench.spec import VARIANT_DEFAULTS, VARIANTS
 from tamerbench.tasks import cart_pole, mountain_car
-
-SIMULATOR_IDS = {
-    ("mountain_car", "rl-library"): "tamerbench/MountainCar-rllib-v0",
-    ("mountain_car", "gym"): "tamerbench/MountainCar-gym-v0",
-    ("cart_pole", "rl-library"): "tamerbench/CartPole-rllib-v0",
-    ("cart_pole", "gym"): "tamerbench/CartPole-gym-v0",
-}
-"""The gymnasium id of every (task, variant)."""
-
-_ENTRY_POINTS = {
-    "mountain_car": "tamerbench.tasks.envs:MountainCarEnv",
-    "cart_pole": "tamerbench.tasks.envs:CartPoleEnv",
-}
-_REWARD_THRESHOLDS = {("mountain_car", "gym"): -110.0, ("cart_pole", "gym"): 475.0}
 
 
 class _TaskEnv(gymnasium.Env[np.ndarray, np.int64]):
@@ -235,16 +221,3 @@ class CartPoleEnv(_TaskEnv):
             logger.warn("step() called after terminated = True; call reset() (reward is 0).")
         self._steps_beyond_terminated += 1
         return 0.0
-
-
-def register_envs() -> None:
-    """Register the four ids of :data:`SIMULATOR_IDS`; ids already registered are kept."""
-    for (task, variant), env_id in SIMULATOR_IDS.items():
-        if env_id in gymnasium.registry:
-            continue
-        gymnasium.register(
-            id=env_id,
-            entry_point=_ENTRY_POINTS[task],
-            reward_threshold=_REWARD_THRESHOLDS.get((task, variant)),
-            kwargs={"variant": variant},
-        )

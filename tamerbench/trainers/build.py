@@ -21,7 +21,7 @@ from tamerbench.trainers import core
 from tamerbench.trainers.core import Trainer, trainer_of
 from tamerbench.trainers.handcoded import PRESET as KNOX_PRESET
 from tamerbench.trainers.handcoded import knox_params
-from tamerbench.trainers.knowledge import build_knowledge
+from tamerbench.trainers.knowledge import SarsaQ, build_knowledge
 from tamerbench.trainers.presets import resolve_trainer
 from tamerbench.trainers.replay import load_log
 from tamerbench.trainers.schema import DELAYS, JUDGEMENTS, PRESS_MODES
@@ -80,7 +80,8 @@ def _log_path(log: str, base: str | os.PathLike[str] | None) -> Path:
 def make_trainer(params: TrainerParams, task: str, variant: str, *, step_seconds: float = 0.2,
                  seed: int | np.random.SeedSequence | None = None,
                  oracle_dir: str | os.PathLike[str] = ORACLE_DIR,
-                 base: str | os.PathLike[str] | None = None) -> Trainer:
+                 base: str | os.PathLike[str] | None = None,
+                 sarsa_q: SarsaQ | None = None) -> Trainer:
     """The compiled-ready trainer of ``params`` for (task, variant).
 
     Args:
@@ -92,6 +93,8 @@ def make_trainer(params: TrainerParams, task: str, variant: str, *, step_seconds
             (the run passes a dedicated child of its SeedSequence).
         oracle_dir: Directory of the oracle artifacts.
         base: Directory against which a relative replay ``log`` path resolves.
+        sarsa_q: The SARSA(lambda) learner behind partial knowledge (the run setup passes
+            ``tamerbench.run.sarsa_q_table``; required only for ``partial``).
 
     Raises:
         ValueError: Bad parameters or replay log; FileNotFoundError: missing oracle.
@@ -113,5 +116,5 @@ def make_trainer(params: TrainerParams, task: str, variant: str, *, step_seconds
         p[core.P_REPLAY_MODE] = mode
         return trainer_of(core.TRAINER_REPLAY, p, n_actions, step_seconds, log=log)
     kseed = None if cfg["knowledge"] == "oracle" else _knowledge_seed(cfg, seed)
-    knowledge = build_knowledge(cfg, task, variant, kseed, oracle_dir)
+    knowledge = build_knowledge(cfg, task, variant, kseed, oracle_dir, sarsa_q)
     return trainer_of(core.TRAINER_MODEL, p, n_actions, step_seconds, knowledge=knowledge)

@@ -4,22 +4,18 @@
   (events, presses, active simulated seconds); per-episode values are the differences
   between the totals at the episode's end and its start.
 * Credit accuracy: for an event delivered at ``t`` that judged the step started at
-  ``t_judged``, the share of its credit that landed on that step is
-  ``step_credit(model, t, t_judged) / total`` with ``total`` the value returned by
-  :func:`tamerbench.credit.credit_apply_event` for that event (:func:`credit_share`).
+  ``t_judged``, the share of its credit that landed on that step
+  (:func:`tamerbench.credit.credit_share`, beside the credit model it reads).
 * Greedy agreement: the share of a fixed state sample (:func:`state_sample`) on which
   argmax Ĥ equals the oracle's greedy action (:func:`oracle_actions`, :func:`agreement`).
 """
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from numba import njit
 
 from tamerbench._jit import kernel
-from tamerbench.credit import CreditModel, step_credit
 from tamerbench.oracles import Oracle, oracle_q
 from tamerbench.tasks import task_info
 from tamerbench.trainers.core import S_ACTIVE, S_EVENTS, S_PRESSES, Trainer
@@ -30,19 +26,6 @@ def trainer_counts(tr: Trainer) -> tuple[int, int, float]:
     """Running totals ``(events queued, presses, active simulated seconds)``."""
     st = tr.state
     return int(st[S_EVENTS]), int(st[S_PRESSES]), st[S_ACTIVE]
-
-
-@kernel
-def credit_share(model: CreditModel, t: float, t_judged: float, total: float) -> float:
-    """Share of an event's credit on the step it judged; NaN if unknown or uncredited.
-
-    ``total`` is what ``credit_apply_event`` returned for the event; ``t_judged`` is NaN for
-    events of a time-stamped replay log. An event that credited nothing (``total = 0``)
-    also gives NaN: it carried no information to any step.
-    """
-    if math.isnan(t_judged) or not total > 0.0:
-        return np.nan
-    return step_credit(model, t, t_judged) / total
 
 
 def state_sample(task: str, n: int, seed: int, oracle: Oracle | None = None) -> np.ndarray:

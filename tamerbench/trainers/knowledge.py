@@ -11,7 +11,9 @@
   has grid std exactly ``noise * S_bar``; ``noise = 0`` returns the oracle itself.
 * ``partial``: Q of a SARSA(lambda) run (the task's default learner, technique ``sarsa``)
   stopped after ``partial_episodes`` episodes, evaluated on the oracle's grid — a trainer
-  who knows the task only as well as a short-trained agent.
+  who knows the task only as well as a short-trained agent. The run itself is made by the
+  caller's ``sarsa_q`` (the run setup hands in ``tamerbench.run.sarsa_q_table``), so this
+  package never imports the engine.
 
 Random numbers come from a generator of the trainer's knowledge seed only.
 """
@@ -19,15 +21,12 @@ Random numbers come from a generator of the trainer's knowledge seed only.
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 
 import numpy as np
-from numba import njit
 from scipy.ndimage import gaussian_filter
 
-from tamerbench.features import RBF, rbf_active
 from tamerbench.oracles import ORACLE_DIR, Oracle, load_oracle
-from tamerbench.sarsa import Learner, make_learner, q_values
-from tamerbench.spec import RunSpec
 
 
 def mean_spread(oracle: Oracle) -> float:
@@ -69,66 +68,30 @@ def grid_points(oracle: Oracle) -> np.ndarray:
     return np.ascontiguousarray(np.stack([m.ravel() for m in mesh], axis=1))
 
 
-def linear_q_table(rbf: RBF, w: np.ndarray, n_actions: int, points: np.ndarray) -> np.ndarray:
-    """Q of linear weights ``w`` on RBF state-action features at every row of ``points``."""
-    return _q_table(rbf, make_learner(w, 0.0), n_actions, points)
+#: The learner behind partial knowledge: ``(task, variant, episodes, seed, points) -> Q``,
+#: Q of the task's default SARSA(lambda) after ``episodes`` episodes at every row of
+#: ``points`` ((n, n_actions)). The run setup passes :func:`tamerbench.run.sarsa_q_table`;
+#: trainers never run the loop.
+SarsaQ = Callable[[str, str, int, int, np.ndarray], np.ndarray]
 
 
-@njit(cache=True)  # allocates; called from Python
-def _q_table(rbf: RBF, lr: Learner, n_actions: int, points: np.ndarray) -> np.ndarray:
-    idx = np.zeros(rbf.max_active, np.int64)
-    val = np.zeros(rbf.max_active)
-    out = np.zeros((points.shape[0], n_actions))
-    for i in range(points.shape[0]):
-        k = rbf_active(rbf, points[i], idx, val)
-        q_values(lr, rbf.block, rbf.n_state, rbf.bias, n_actions, idx, val, k, out[i])
-    return out
-
-
-def sarsa_weights(spec: RunSpec) -> tuple[RBF, np.ndarray]:
-    """Feature grid and Q weights of SARSA(lambda) after the run ``spec`` (hook).
-
-    Uses ``tamerbench.run.sarsa_weights(spec)`` when the loop provides it; otherwise
-    rebuilds the run from the loop's own helpers (same code path as ``run.run``).
-    """
-    from tamerbench import run as loop
-    from tamerbench import sarsa
-
-    hook = getattr(loop, "sarsa_weights", None)
-    if hook is not None:
-        return hook(spec)
-    spec = loop.resolve(spec)
-    cfg = loop._loop_config(spec)
-    rbf = loop.q_grid(spec)
-    rbf_h = loop._grid(spec, spec.hhat.rbf_per_dim, spec.hhat.rel_width, loop.HHAT_BIAS)
-    rbf_e = loop._grid(spec, spec.eligibility.rbf_per_dim, spec.eligibility.rel_width, 0.0)
-    lr = make_learner(loop.initial_weights(spec, rbf, cfg.n_actions), cfg.gamma * spec.sarsa.lam)
-    hu = loop._make_human(spec, cfg, rbf_h, rbf_e)
-    cur, nxt = (loop._make_work(spec, rbf, rbf_h, rbf_e, cfg.n_actions) for _ in range(2))
-    rec = loop._make_records(spec.episodes)
-    g = loop.generators(spec)
-    loop._run_episodes(cfg, rbf, lr, hu, cur, nxt, rec, g["env"], g["agent"], g["trainer"],
-                       g["train"])
-    return rbf, sarsa.weights(lr)
-
-
-def partial_oracle(oracle: Oracle, task: str, variant: str, episodes: int, seed: int) -> Oracle:
+def partial_oracle(oracle: Oracle, task: str, variant: str, episodes: int, seed: int,
+                   sarsa_q: SarsaQ) -> Oracle:
     """Q of SARSA(lambda) after ``episodes`` episodes (run seed ``seed``) on the oracle grid."""
     if episodes < 1:
         return Oracle(oracle.low, oracle.high, oracle.shape, np.zeros_like(oracle.q))
-    spec = RunSpec(task=task, variant=variant, technique="sarsa", episodes=int(episodes),
-                   seed=int(seed))
-    rbf, w = sarsa_weights(spec)
-    q = linear_q_table(rbf, w, oracle.q.shape[1], grid_points(oracle))
-    return Oracle(oracle.low, oracle.high, oracle.shape, q)
+    q = sarsa_q(task, variant, int(episodes), int(seed), grid_points(oracle))
+    return Oracle(oracle.low, oracle.high, oracle.shape, np.ascontiguousarray(q))
 
 
 def build_knowledge(cfg: dict, task: str, variant: str, seed: np.random.SeedSequence | None,
-                    oracle_dir: str | os.PathLike[str] = ORACLE_DIR) -> Oracle:
+                    oracle_dir: str | os.PathLike[str] = ORACLE_DIR,
+                    sarsa_q: SarsaQ | None = None) -> Oracle:
     """The knowledge table of a resolved trainer config (``presets.resolve_trainer``).
 
     ``seed`` (required unless the knowledge is ``oracle``) seeds the noise generator, or
-    gives the partial SARSA run its seed.
+    gives the partial SARSA run its seed; ``sarsa_q`` (required for ``partial``) is the
+    learner that run uses.
     """
     oracle, _ = load_oracle(task, variant, oracle_dir)
     kind = cfg["knowledge"]
@@ -138,5 +101,9 @@ def build_knowledge(cfg: dict, task: str, variant: str, seed: np.random.SeedSequ
     if kind == "noisy":
         return noisy_oracle(oracle, float(cfg["noise"]), float(cfg["noise_smooth"]),
                             np.random.default_rng(seed))
+    if sarsa_q is None:
+        raise ValueError("trainer: partial knowledge needs the SARSA learner "
+                         "(make_trainer(..., sarsa_q=tamerbench.run.sarsa_q_table))")
     run_seed = int(seed.generate_state(1)[0])
-    return partial_oracle(oracle, task, variant, int(cfg["partial_episodes"]), run_seed)
+    return partial_oracle(oracle, task, variant, int(cfg["partial_episodes"]), run_seed,
+                          sarsa_q)
