@@ -2,8 +2,11 @@
 
 Each configuration is a RunSpec. The compiled rows run it in this process after a warm-up
 call (so numba's compile or cache load is excluded) and report steps/s of the whole run.
-Compile time is measured separately, in a fresh subprocess whose numba cache directory is
-empty (``compile_s``), and again with the warm cache (``load_s``). The pure-Python row runs
+Compile time is measured once for the run loop as a whole, not per row: a fresh
+subprocess whose numba cache directory is empty runs one episode of every measured
+configuration (``compile_s``), and a second fresh subprocess does the same with that
+now-warm cache (``load_s``); every compiled row carries these two numbers. The
+pure-Python row runs
 the same source under ``NUMBA_DISABLE_JIT=1`` in a subprocess; the gymnasium row is a
 plain Python SARSA(lambda) loop over ``gymnasium.make`` with numpy features, the usual
 way such experiments are written, for comparison.
@@ -43,6 +46,17 @@ CONFIGS: dict[str, tuple[str, RunSpec]] = {
                         RunSpec(task="mountain_car", episodes=100, technique="control_sharing",
                                 mode="simultaneous", cs=2.0, train_episodes=16,
                                 trainer=TrainerParams("typical"))),
+    "cp-seq-ab-knn-8^4": ("sequential action biasing on cart pole, k-NN Ĥ trained for 10 "
+                          "episodes by the typical trainer (paper-seq-cp)",
+                          RunSpec(task="cart_pole", episodes=60, technique="action_biasing",
+                                  beta=10.0, train_episodes=10, hhat=HhatParams(kind="knn"),
+                                  trainer=TrainerParams("typical"))),
+    "cp-sim-ab-knn-8^4": ("simultaneous action biasing on cart pole, k-NN Ĥ, typical trainer "
+                          "for 12 episodes, eligibility module (paper-sim-cp)",
+                          RunSpec(task="cart_pole", episodes=60, technique="action_biasing",
+                                  mode="simultaneous", cs=200.0, train_episodes=12,
+                                  hhat=HhatParams(kind="knn"),
+                                  trainer=TrainerParams("typical"))),
 }
 
 #: The configuration that is also timed on the pure-Python path (kept short).
@@ -74,30 +88,37 @@ import json, sys, time
 t0 = time.perf_counter()
 from tamerbench.bench import CONFIGS, _timed_run
 from dataclasses import replace
-spec = replace(CONFIGS[sys.argv[1]][1], episodes=int(sys.argv[2]))
-steps, seconds = _timed_run(spec)
+steps, seconds = 0, 0.0
+for name in sys.argv[1].split(","):
+    s, sec = _timed_run(replace(CONFIGS[name][1], episodes=int(sys.argv[2])))
+    steps, seconds = steps + s, seconds + sec
 print(json.dumps({"steps": steps, "seconds": seconds, "total": time.perf_counter() - t0}))
 """
 
 
-def _child(name: str, episodes: int, env: dict[str, str]) -> dict[str, float]:
-    out = subprocess.run([sys.executable, "-c", _CHILD, name, str(episodes)], env=env,
-                         capture_output=True, text=True, check=True)
+def _child(names: list[str], episodes: int, env: dict[str, str]) -> dict[str, float]:
+    """Run ``episodes`` of each named configuration, one after the other, in a new process."""
+    out = subprocess.run([sys.executable, "-c", _CHILD, ",".join(names), str(episodes)],
+                         env=env, capture_output=True, text=True, check=True)
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-def compile_times(name: str) -> dict[str, float]:
-    """First call of a run in a fresh process: with an empty cache, then with a warm one."""
+def compile_times(names: list[str]) -> dict[str, float]:
+    """One episode of each named run in a fresh process: empty cache, then the warm one.
+
+    ``compile_s`` is therefore numba's compile time of the run loop as a whole (every
+    specialisation these runs need), ``load_s`` its cache load, each plus a few runs.
+    """
     with tempfile.TemporaryDirectory() as cache:
         env = dict(os.environ, NUMBA_CACHE_DIR=cache)
-        cold = _child(name, 1, env)
-        warm = _child(name, 1, env)
+        cold = _child(names, 1, env)
+        warm = _child(names, 1, env)
     return {"compile_s": cold["seconds"], "load_s": warm["seconds"]}
 
 
 def pure_python(name: str = PURE_PYTHON, episodes: int = 2) -> dict[str, float]:
     """Steps/s of the same source under NUMBA_DISABLE_JIT=1 (short run)."""
-    res = _child(name, episodes, dict(os.environ, NUMBA_DISABLE_JIT="1"))
+    res = _child([name], episodes, dict(os.environ, NUMBA_DISABLE_JIT="1"))
     return {"steps_per_s": res["steps"] / res["seconds"], "steps": res["steps"]}
 
 
@@ -157,17 +178,23 @@ def knn_query_cost(samples: int = 10_000, queries: int = 2000, seed: int = 0) ->
     return {"us_per_query": per * 1e6, "steps_per_s": 1.0 / per, "steps": queries}
 
 
-def bench(only: list[str] | None = None, quick: bool = False) -> list[dict[str, Any]]:
-    """Measure every (or the named) configuration; returns one row per configuration."""
+def bench(only: list[str] | None = None, quick: bool = False,
+          compile_time: bool = True) -> list[dict[str, Any]]:
+    """Measure every (or the named) configuration; returns one row per configuration.
+
+    ``compile_time=False`` leaves out the two subprocesses of :func:`compile_times` (the
+    compiled rows then have no ``compile_s`` and ``load_s``).
+    """
+    names = [n for n in CONFIGS if not only or n in only]
+    compiled = compile_times(names) if names and compile_time else {}
     rows = []
-    for name, (label, spec) in CONFIGS.items():
-        if only and name not in only:
-            continue
+    for name in names:
+        label, spec = CONFIGS[name]
         if quick:
             spec = replace(spec, episodes=max(2, spec.episodes // 5))
         row = {"name": name, "label": label, "path": "compiled"}
         row.update(measure(spec, repeats=1 if quick else 3))
-        row.update(compile_times(name))
+        row.update(compiled)
         rows.append(row)
     if not only or PURE_PYTHON in only:
         rows.append({"name": PURE_PYTHON, "label": CONFIGS[PURE_PYTHON][0],
@@ -206,6 +233,9 @@ def cli_bench(args: Any) -> int:
 
             raise UserError(f"--only: unknown configuration {bad[0]!r}; allowed: "
                             + ", ".join(sorted(known)))
-    rows = bench(only, quick=args.quick)
+    rows = bench(only, quick=args.quick, compile_time=not args.no_compile)
     print(json.dumps(rows, indent=2) if args.json else format_table(rows))
+    if not args.json and any("compile_s" in r for r in rows):
+        print("compile s / load s: one fresh process running one episode of every measured "
+              "configuration, with an empty and then a warm numba cache (the same for all rows)")
     return 0

@@ -61,6 +61,8 @@ def _add_bench(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
     p.add_argument("--only", default=None, help="comma-separated configuration names")
     p.add_argument("--quick", action="store_true", help="shorter measurements")
+    p.add_argument("--no-compile", action="store_true",
+                   help="skip the cold-compile and cache-load measurement")
     p.set_defaults(handler="tamerbench.bench:cli_bench")
 
 
