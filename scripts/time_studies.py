@@ -10,6 +10,10 @@ starts, one episode of every condition runs in this process, so numba's cache is
 (a cold cache is compiled there, untimed). One local Ray instance serves all studies; its
 start-up is timed once and charged to the whole programme.
 
+``--simulate`` replaces the runs by workers that return zero records at once, so the
+wall time is the driver's and Ray's alone: its runs/s is the most one driver sustains, and
+``runs/s x run seconds`` the number of workers it keeps busy.
+
 Per study the script prints its wall time, runs/s, env steps/s (from the written
 records), and how the workers' time ``workers x wall`` divides:
 
@@ -50,18 +54,29 @@ DEFAULT_STUDIES = ("studies/paper-*.toml", "studies/robustness-*.toml")
 class TimedRun:
     """A run function for the workers that appends (pid, start, end, cpu) per run to a log.
 
-    Picklable by value; each worker process appends to its own file in ``log_dir``.
+    Picklable by value; each worker process appends to its own file in ``log_dir``. With
+    ``simulate`` it returns zero records of the right length and types without running
+    (a worker that costs nothing, to measure what the driver and Ray can sustain).
     """
 
-    def __init__(self, log_dir: str) -> None:
-        self.log_dir = log_dir
+    def __init__(self, log_dir: str, simulate: bool = False) -> None:
+        self.log_dir, self.simulate = log_dir, simulate
 
     def __call__(self, spec: Any) -> dict[str, np.ndarray]:
-        """:func:`tamerbench.run.run`, timed."""
+        """:func:`tamerbench.run.run`, timed (or its simulation)."""
         from tamerbench.run import run
 
+        if self.simulate:  # one real one-episode run per worker process gives the dtypes
+            cache = sys.modules.setdefault("_time_studies_template", type(sys)("_t"))
+            if not hasattr(cache, "template"):
+                cache.template = run(replace(spec, episodes=1))
+            template = cache.template
         t0, c0 = time.time(), time.process_time()
-        out = run(spec)
+        if self.simulate:
+            out = {k: np.zeros(spec.episodes, v.dtype) for k, v in template.items()}
+            out["episode"] = np.arange(1, spec.episodes + 1, dtype=np.int64)
+        else:
+            out = run(spec)
         t1, c1 = time.time(), time.process_time()
         with open(os.path.join(self.log_dir, f"{os.getpid()}.log"), "a") as f:
             f.write(f"{os.getpid()} {t0!r} {t1!r} {c1 - c0!r}\n")
@@ -108,7 +123,8 @@ def split(per: dict[int, list[tuple[float, float, float]]], start: float, end: f
             "tail_share": (tail + idle) / total}
 
 
-def time_study(path: str, out_root: str, workers: int, max_runs: int | None) -> dict[str, Any]:
+def time_study(path: str, out_root: str, workers: int, max_runs: int | None,
+               simulate: bool = False) -> dict[str, Any]:
     """Run one study (warm cache, open Ray session) and return its timing row."""
     from tamerbench import results
     from tamerbench.execute import run_study
@@ -118,19 +134,20 @@ def time_study(path: str, out_root: str, workers: int, max_runs: int | None) -> 
     if max_runs is not None:
         ordered = sorted(study.specs, key=lambda s: s.replicate)[:max_runs]
         study = replace(study, specs=tuple(ordered))
-    warm_s = warm(study)
+    warm_s = 0.0 if simulate else warm(study)
     log_dir = tempfile.mkdtemp(prefix="timelog-", dir=out_root)
     load0 = os.getloadavg()[0]
     d0, start = time.process_time(), time.time()
     root = run_study(study, out_root, backend="ray", workers=workers, progress=False,
-                     run_fn=TimedRun(log_dir))
+                     run_fn=TimedRun(log_dir, simulate))
     end, driver_cpu = time.time(), time.process_time() - d0
     steps = int(results.load(root)["steps"].sum())
     row = {"study": study.name, "runs": len(study.specs), "steps": steps,
            "wall_s": end - start, "runs_per_s": len(study.specs) / (end - start),
            "steps_per_s": steps / (end - start), "driver_cpu_s": driver_cpu,
            "warm_s": warm_s, "load_before": load0, "load_after": os.getloadavg()[0],
-           "workers": workers}
+           "workers": workers, "simulated": simulate,
+           "driver_ms_per_run": 1e3 * driver_cpu / len(study.specs)}
     row.update(split(read_log(log_dir), start, end, workers))
     shutil.rmtree(root)
     shutil.rmtree(log_dir)
@@ -165,6 +182,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--workers", type=int, default=2, help="Ray workers (default 2)")
     p.add_argument("--max-runs", type=int, default=None,
                    help="time only the first N runs of each study (replicate-major order)")
+    p.add_argument("--simulate", action="store_true",
+                   help="workers return zero records at once: the driver's and Ray's ceiling")
     p.add_argument("--json", action="store_true", help="print JSON rows instead of a table")
     args = p.parse_args(argv)
     paths = args.studies or sorted(f for pat in DEFAULT_STUDIES for f in glob.glob(str(ROOT / pat)))
@@ -184,7 +203,8 @@ def main(argv: list[str] | None = None) -> int:
         startup_s = time.time() - t0
         rows = []
         for path in paths:
-            rows.append(time_study(path, out_root, args.workers, args.max_runs))
+            rows.append(time_study(path, out_root, args.workers, args.max_runs,
+                                   args.simulate))
             print(f"{rows[-1]['study']}: {rows[-1]['wall_s']:.1f} s", file=sys.stderr)
     finally:
         ray.shutdown()
@@ -193,6 +213,12 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps({"ray_startup_s": startup_s, "studies": rows}, indent=2))
     else:
         print(format_rows(rows, startup_s, args.workers))
+        if args.simulate:
+            per = [r["driver_ms_per_run"] for r in rows]
+            rate = sum(r["runs"] for r in rows) / sum(r["wall_s"] for r in rows)
+            print(f"simulated: {rate:.0f} runs/s through the driver, driver CPU "
+                  f"{min(per):.1f}-{max(per):.1f} ms per run; one driver keeps about "
+                  f"{0.2 * rate:.0f} workers busy with runs of 0.2 s")
     return 0
 
 

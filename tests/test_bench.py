@@ -1,0 +1,97 @@
+"""``tamerbench bench`` and scripts/time_studies.py: rows, fields, what is measured once."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+from pathlib import Path
+
+import pytest
+
+from tamerbench import bench
+
+ROOT = Path(__file__).resolve().parent.parent
+ROW_FIELDS = {"name", "label", "path", "steps_per_s", "median_steps_per_s", "steps"}
+
+
+def _time_studies():
+    spec = importlib.util.spec_from_file_location("time_studies",
+                                                  ROOT / "scripts" / "time_studies.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_cart_pole_knn_rows_exist_and_use_knn():
+    for name, mode in (("cp-seq-ab-knn-8^4", "sequential"), ("cp-sim-ab-knn-8^4", "simultaneous")):
+        spec = bench.CONFIGS[name][1]
+        assert (spec.task, spec.mode, spec.hhat.kind) == ("cart_pole", mode, "knn")
+        assert spec.trainer.preset == "typical" and spec.train_episodes > 0
+
+
+def test_compile_is_measured_once_for_all_rows(monkeypatch):
+    calls = []
+
+    def fake_child(names, episodes, env):
+        calls.append((tuple(names), episodes, env.get("NUMBA_CACHE_DIR")))
+        return {"steps": 10, "seconds": 3.0 if len(calls) == 1 else 0.5, "total": 4.0}
+
+    monkeypatch.setattr(bench, "_child", fake_child)
+    monkeypatch.setattr(bench, "measure", lambda spec, repeats: {
+        "steps_per_s": 1.0, "median_steps_per_s": 1.0, "steps": 1})
+    names = ["mc-sarsa-8x8", "cp-sarsa-8^4", "cp-sim-ab-knn-8^4"]
+    rows = bench.bench(names)
+    assert [r["name"] for r in rows] == names + ["mc-sarsa-8x8"]  # and the pure-Python row
+    # one cold and one warm process, each running every measured configuration, same cache
+    assert [c[0] for c in calls[:2]] == [tuple(names)] * 2
+    assert calls[0][2] == calls[1][2] is not None
+    compiled = [r for r in rows if r["path"] == "compiled"]
+    assert all((r["compile_s"], r["load_s"]) == (3.0, 0.5) for r in compiled)
+    assert all(ROW_FIELDS <= set(r) for r in compiled)
+    assert {"name", "label", "path", "steps_per_s", "steps"} <= set(rows[-1])
+
+
+def test_no_compile_leaves_compile_fields_out(monkeypatch):
+    monkeypatch.setattr(bench, "_child", lambda *a: pytest.fail("no subprocess expected"))
+    monkeypatch.setattr(bench, "measure", lambda spec, repeats: {
+        "steps_per_s": 2.0, "median_steps_per_s": 2.0, "steps": 4})
+    rows = bench.bench(["cp-seq-ab-knn-8^4"], compile_time=False)
+    assert [r["name"] for r in rows] == ["cp-seq-ab-knn-8^4"]
+    assert "compile_s" not in rows[0] and ROW_FIELDS <= set(rows[0])
+    assert "cp-seq-ab-knn-8^4" in bench.format_table(rows)
+
+
+def test_knn_rows_measure_real_runs():
+    rows = bench.bench(["cp-seq-ab-knn-8^4", "cp-sim-ab-knn-8^4"], quick=True,
+                       compile_time=False)
+    assert [r["name"] for r in rows] == ["cp-seq-ab-knn-8^4", "cp-sim-ab-knn-8^4"]
+    assert all(r["steps"] > 0 and r["steps_per_s"] > 0 for r in rows)
+    json.dumps(rows)
+
+
+def test_time_split_adds_up_to_workers_times_wall():
+    ts = _time_studies()
+    # worker 1: runs 1-3 s and 3.5-6 s; worker 2: 2-5 s; study from 0 to 10 s on 3 slots
+    per = {1: [(1.0, 3.0, 1.5), (3.5, 6.0, 2.0)], 2: [(2.0, 5.0, 2.5)]}
+    out = ts.split(per, start=0.0, end=10.0, workers=3)
+    assert out["compute_s"] == pytest.approx(7.5)
+    assert out["compute_cpu_s"] == pytest.approx(6.0)
+    assert out["first_s"] == pytest.approx(3.0)
+    assert out["tail_s"] == pytest.approx(9.0)
+    assert out["idle_s"] == pytest.approx(10.0)
+    assert out["ray_s"] == pytest.approx(0.5)  # the gap between worker 1's runs
+    total = out["compute_s"] + out["first_s"] + out["tail_s"] + out["idle_s"] + out["ray_s"]
+    assert total == pytest.approx(30.0)
+    assert out["ray_share"] == pytest.approx(3.5 / 30)
+    assert out["tail_share"] == pytest.approx(19.0 / 30)
+
+
+@pytest.mark.slow
+def test_time_studies_runs_a_study_on_ray(capsys):
+    ts = _time_studies()
+    assert ts.main(["--workers", "1", "--max-runs", "2", "--json",
+                    str(ROOT / "studies" / "paper-sim-mc.toml")]) == 0
+    out = json.loads(capsys.readouterr().out)
+    (row,) = out["studies"]
+    assert row["study"] == "paper-sim-mc" and row["runs"] == 2 and row["steps"] > 0
+    assert row["compute_s"] > 0 and 0 <= row["ray_share"] <= 1
