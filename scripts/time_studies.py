@@ -12,7 +12,7 @@ start-up is timed once and charged to the whole programme.
 
 ``--simulate`` replaces the runs by workers that return zero records at once, so the
 wall time is the driver's and Ray's alone: its runs/s is the most one driver sustains, and
-``runs/s x run seconds`` the number of workers it keeps busy.
+``run seconds / driver CPU per run`` the number of workers it keeps busy.
 
 Per study the script prints its wall time, runs/s, env steps/s (from the written
 records), and how the workers' time ``workers x wall`` divides:
@@ -214,11 +214,13 @@ def main(argv: list[str] | None = None) -> int:
     else:
         print(format_rows(rows, startup_s, args.workers))
         if args.simulate:
-            per = [r["driver_ms_per_run"] for r in rows]
-            rate = sum(r["runs"] for r in rows) / sum(r["wall_s"] for r in rows)
-            print(f"simulated: {rate:.0f} runs/s through the driver, driver CPU "
-                  f"{min(per):.1f}-{max(per):.1f} ms per run; one driver keeps about "
-                  f"{0.2 * rate:.0f} workers busy with runs of 0.2 s")
+            runs = sum(r["runs"] for r in rows)
+            rate = runs / sum(r["wall_s"] for r in rows)
+            per_run = sum(r["driver_cpu_s"] for r in rows) / runs
+            print(f"simulated: {rate:.1f} runs/s through the driver (wall), driver CPU "
+                  f"{1e3 * per_run:.1f} ms per run; one driver keeps about "
+                  f"{0.2 / per_run:.0f} workers busy with runs of 0.2 s (by CPU), "
+                  f"{0.2 * rate:.0f} (by this machine's wall time)")
     return 0
 
 
