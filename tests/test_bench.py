@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import importlib.util
 import json
+import sys
 from pathlib import Path
 
 import pytest
@@ -18,6 +19,7 @@ def _time_studies():
     spec = importlib.util.spec_from_file_location("time_studies",
                                                   ROOT / "scripts" / "time_studies.py")
     mod = importlib.util.module_from_spec(spec)
+    sys.modules["time_studies"] = mod  # as an import would (the script ships itself to Ray)
     spec.loader.exec_module(mod)
     return mod
 
