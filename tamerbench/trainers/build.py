@@ -15,16 +15,15 @@ from typing import Any
 import numpy as np
 
 from tamerbench.oracles import ORACLE_DIR
-from tamerbench.spec import TrainerParams
+from tamerbench.spec import DELAYS, JUDGEMENTS, PRESS_MODES, TrainerParams
 from tamerbench.tasks import task_info
 from tamerbench.trainers import core
 from tamerbench.trainers.core import Trainer, trainer_of
 from tamerbench.trainers.handcoded import PRESET as KNOX_PRESET
 from tamerbench.trainers.handcoded import knox_params
-from tamerbench.trainers.knowledge import build_knowledge
+from tamerbench.trainers.knowledge import SarsaQ, build_knowledge
 from tamerbench.trainers.presets import resolve_trainer
 from tamerbench.trainers.replay import load_log
-from tamerbench.trainers.schema import DELAYS, JUDGEMENTS, PRESS_MODES
 
 _DELAY_FIELDS = {"fixed": ("delay_seconds", None), "uniform": ("delay_lo", "delay_hi"),
                  "gamma": ("delay_shape", "delay_scale"),
@@ -80,7 +79,8 @@ def _log_path(log: str, base: str | os.PathLike[str] | None) -> Path:
 def make_trainer(params: TrainerParams, task: str, variant: str, *, step_seconds: float = 0.2,
                  seed: int | np.random.SeedSequence | None = None,
                  oracle_dir: str | os.PathLike[str] = ORACLE_DIR,
-                 base: str | os.PathLike[str] | None = None) -> Trainer:
+                 base: str | os.PathLike[str] | None = None,
+                 sarsa_q: SarsaQ | None = None) -> Trainer:
     """The compiled-ready trainer of ``params`` for (task, variant).
 
     Args:
@@ -92,6 +92,8 @@ def make_trainer(params: TrainerParams, task: str, variant: str, *, step_seconds
             (the run passes a dedicated child of its SeedSequence).
         oracle_dir: Directory of the oracle artifacts.
         base: Directory against which a relative replay ``log`` path resolves.
+        sarsa_q: The SARSA(lambda) learner behind partial knowledge (the run setup passes
+            ``tamerbench.run.sarsa_q_table``; required only for ``partial``).
 
     Raises:
         ValueError: Bad parameters or replay log; FileNotFoundError: missing oracle.
@@ -102,9 +104,6 @@ def make_trainer(params: TrainerParams, task: str, variant: str, *, step_seconds
     if name == "none":
         return trainer_of(core.TRAINER_NONE, np.zeros(1), n_actions, step_seconds)
     if name == KNOX_PRESET:
-        if cfg["delay"] != "fixed":
-            raise ValueError("trainer: knox-handcoded has a fixed delay; got delay "
-                             f"{cfg['delay']!r}")
         return trainer_of(core.TRAINER_KNOX, knox_params(cfg["delay_seconds"]), n_actions,
                           step_seconds)
     p = params_array(cfg)
@@ -113,5 +112,5 @@ def make_trainer(params: TrainerParams, task: str, variant: str, *, step_seconds
         p[core.P_REPLAY_MODE] = mode
         return trainer_of(core.TRAINER_REPLAY, p, n_actions, step_seconds, log=log)
     kseed = None if cfg["knowledge"] == "oracle" else _knowledge_seed(cfg, seed)
-    knowledge = build_knowledge(cfg, task, variant, kseed, oracle_dir)
+    knowledge = build_knowledge(cfg, task, variant, kseed, oracle_dir, sarsa_q)
     return trainer_of(core.TRAINER_MODEL, p, n_actions, step_seconds, knowledge=knowledge)
