@@ -152,7 +152,7 @@ def _fmt(x: float, f: str = ".3g") -> str:
 
 
 def _p(p: float) -> str:
-    return fnd._fmt_p(p)
+    return fnd.fmt_p(p)
 
 
 def _pair_table(t: pd.DataFrame) -> pd.DataFrame:

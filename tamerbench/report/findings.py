@@ -521,7 +521,7 @@ def _verdict_row(f: Finding, scope: str, sc: pd.DataFrame, alpha: float) -> dict
         return {**row, "weakest": "", "statistic": "", "p": np.nan, "effect": "",
                 "rests_on": scope, "min_power": np.nan}
     sc = sc[sc["missing"].fillna("") == ""]
-    stat = "Stouffer p " + _fmt_p(stouffer(sc["p"])) + "; " if f.rule == "prior" else ""
+    stat = "Stouffer p " + fmt_p(stouffer(sc["p"])) + "; " if f.rule == "prior" else ""
     row.update(
         weakest=f"{w['a']} vs {w['b']}, {w['metric']}, {w['task']}"
         + (f", Ĥ {w['source']}" if w["source"] else ""),
@@ -558,7 +558,8 @@ def twice_note(sc: pd.DataFrame) -> str:
     return f"ratio CS later / SARSA-only on cart pole {ratio:.2f} (paper: about 2)"
 
 
-def _fmt_p(p: float) -> str:
+def fmt_p(p: float) -> str:
+    """A p-value as shown in the report tables ("<0.001", "0.042", "n/a")."""
     return "n/a" if not np.isfinite(p) else ("<0.001" if p < 0.001 else f"{p:.3f}")
 
 
@@ -594,7 +595,7 @@ def verdict_table(v: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame({
         "finding": v["finding"], "claim": v["claim"], "verdict": v["verdict"],
         "weakest contrast": v["weakest"], "statistic": v["statistic"],
-        "p (IUT)": [_fmt_p(p) for p in v["p"]], "effect (95% CI)": v["effect"],
+        "p (IUT)": [fmt_p(p) for p in v["p"]], "effect (95% CI)": v["effect"],
         "rests on": v["rests_on"]})
 
 
@@ -609,7 +610,7 @@ def component_table(comp: pd.DataFrame) -> pd.DataFrame:
                                                                               strict=True)],
         "diff (95% CI)": [f"{d:.3g} [{lo:.3g}, {hi:.3g}]" for d, lo, hi in
                           zip(c["diff"], c["ci_low"], c["ci_high"], strict=True)],
-        "p": [_fmt_p(p) for p in c["p"]],
+        "p": [fmt_p(p) for p in c["p"]],
         "rejects": c["significant"].map({True: "yes", False: "no"}),
         "g (95% CI)": [f"{g:.2f} [{lo:.2f}, {hi:.2f}]" for g, lo, hi in
                        zip(c["g"], c["g_low"], c["g_high"], strict=True)],
