@@ -32,6 +32,7 @@ SUBPACKAGES = {
     "tamerbench.gym_ids": "base",
     "tamerbench.spec": "schema",
     "tamerbench.trainers.schema": "schema",
+    "tamerbench.trainers.presets": "schema",  # preset values: data the schema resolves
     "tamerbench.trainers": "trainers",
     "tamerbench.tasks": "tasks",
     "tamerbench.oracles": "oracles",
@@ -52,6 +53,7 @@ FLAT = {
                                            "atomic", "gym_ids")},
     "tamerbench.spec": "schema",
     "tamerbench.trainers.schema": "schema",
+    "tamerbench.trainers.presets": "schema",  # preset values: data the schema resolves
     "tamerbench.trainers": "trainers",
     "tamerbench.tasks": "tasks",
     "tamerbench.oracles": "oracles",

@@ -3,17 +3,15 @@
 A preset is a full set of trainer-model parameters (the fields of
 :class:`tamerbench.spec.TrainerParams` other than ``preset``). The parameters' types,
 ranges and cross-field rules are declared on those fields (``tamerbench.spec``); this
-module holds only the values, so the schema can read them without importing trainer
-code. The rationale and sources of each preset are in docs/trainers.md.
+module holds only the values and imports nothing of the package, so the schema
+(``tamerbench.spec``) reads them from the layer below the trainers (it counts as part of
+the schema layer). The rationale and sources of each preset are in docs/trainers.md.
 """
 
 from __future__ import annotations
 
 import dataclasses
-from typing import TYPE_CHECKING, Any
-
-if TYPE_CHECKING:
-    from tamerbench.spec import TrainerParams
+from typing import Any
 
 BASE: dict[str, Any] = dict(
     knowledge="oracle", noise=0.0, noise_smooth=0.05, partial_episodes=20, knowledge_seed=None,
@@ -50,8 +48,8 @@ MODEL_PRESETS = tuple(k for k in PRESETS if k not in ("replay", "knox-handcoded"
 """Presets run by the compiled trainer model (code ``TRAINER_MODEL``)."""
 
 
-def resolve_trainer(params: TrainerParams) -> dict[str, Any]:
-    """Full parameter dict of ``params``: its preset's values, overridden by set fields.
+def resolve_trainer(params: Any) -> dict[str, Any]:
+    """Full parameter dict of a ``TrainerParams``: the preset's values, then its set fields.
 
     ``{"preset": "none"}`` for a run without a trainer.
 
