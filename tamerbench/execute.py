@@ -1,26 +1,38 @@
 """Execution: run a study's missing runs on Ray (default) or serially, writing each result.
 
 Runs are independent and seeded by their spec only, so results are identical on either
-backend and any number of workers. The driver writes each run's parquet file atomically as
-soon as its result arrives; a run whose file exists is never redone, so ``resume`` (after
-Ctrl-C, a failure or a lost node) runs exactly the missing ones.
+backend and any number of workers. One driver writes a results folder at a time (it holds
+the folder's lock, :class:`tamerbench.results.Lock`). It verifies the files already there
+(a bad one is moved to ``set-aside/`` and its runs are run again), then writes finished runs
+in part files of a few seconds of results each, atomically; a run held by a verified file
+is never redone, so ``resume`` (after Ctrl-C, a failure, a full disk or a lost node) runs
+exactly the missing ones.
+
+Serial: runs execute one after another in a child process, so Ctrl-C stops a long run at
+once (the driver kills the child) and a crash of the engine fails one run, not the study.
 
 Ray: without an address (``--address`` or ``$RAY_ADDRESS``) a local instance with
-``workers`` (default: all) CPUs is started and shut down afterwards; with one, the driver
-connects to that cluster, whose nodes must have the package installed. Runs are grouped into
-tasks of a few seconds (estimated from episodes x step cap). A task whose worker dies is
-retried by Ray (``MAX_RETRIES``); workers import the package once and load the compiled
-engine from numba's on-disk cache.
+``workers`` (default: all) CPUs is started and shut down afterwards; a watchdog process
+kills what is left of it if the driver dies. With an address, the driver first checks that
+a Ray head answers there, then connects; the nodes must have the package installed. Runs
+are grouped into tasks of a few seconds (estimated from episodes x step cap). A task whose
+worker dies is retried by Ray (``MAX_RETRIES``).
 """
 
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import functools
 import math
+import multiprocessing as mp
 import os
+import resource
+import signal
 import socket
+import subprocess
 import sys
+import time
 import traceback
 from collections import deque
 from collections.abc import Callable, Iterator, Sequence
@@ -37,12 +49,16 @@ from tamerbench.study import Study, load_study, max_env_steps
 
 RunFn = Callable[[RunSpec], dict[str, np.ndarray]]
 Outcome = tuple[str, dict[str, np.ndarray] | None, str | None]
+Item = tuple[str, RunSpec]  # (run_id, spec)
 
 BACKENDS = ("ray", "serial")
 MAX_RETRIES = 3
 TASK_SECONDS = 4.0
 STEPS_PER_SECOND = 1e6
 TASKS_PER_SLOT = 4
+HEAD_TIMEOUT = 5.0
+#: Smallest file-size limit (bytes) under which a local Ray instance is still started.
+RAY_MIN_FSIZE = 256 * 2**20
 
 
 class StudyFailed(Exception):
@@ -59,7 +75,11 @@ class StudyFailed(Exception):
                          f" {failures[0]['condition']!r}: {last}); --resume retries them")
 
 
-# --- work in a worker (or in-process) ----------------------------------------------------------
+class RunError(Exception):
+    """The study could not go on (results cannot be written, Ray cannot start): exit 1."""
+
+
+# --- work in a worker (or in the serial child) -------------------------------------------------
 
 def default_run_fn() -> RunFn:
     """:func:`tamerbench.run.run`, imported when first needed."""
@@ -68,17 +88,19 @@ def default_run_fn() -> RunFn:
     return run
 
 
-def run_batch(specs: Sequence[RunSpec], run_fn: RunFn | None = None) -> list[Outcome]:
+def run_batch(specs: Sequence[RunSpec], run_fn: RunFn | None = None,
+              run_ids: Sequence[str] | None = None) -> list[Outcome]:
     """Run specs one after another; each gives ``(run_id, arrays, None)`` or ``(id, None, tb)``."""
     fn = run_fn or default_run_fn()
+    ids = run_ids if run_ids is not None else [s.run_id for s in specs]
     out: list[Outcome] = []
-    for spec in specs:
+    for run_id, spec in zip(ids, specs, strict=True):
         try:
             arrays = {k: np.asarray(v) for k, v in fn(spec).items()}
             results.check_arrays(arrays)
-            out.append((spec.run_id, arrays, None))
+            out.append((run_id, arrays, None))
         except Exception:
-            out.append((spec.run_id, None, traceback.format_exc()))
+            out.append((run_id, None, traceback.format_exc()))
     return out
 
 
@@ -90,15 +112,21 @@ def batches(specs: Sequence[RunSpec], slots: int, task_seconds: float = TASK_SEC
     at most ``len(specs) / (TASKS_PER_SLOT * slots)`` runs, so small studies still spread
     over every slot.
     """
-    cap = max(1, math.ceil(len(specs) / (TASKS_PER_SLOT * max(slots, 1))))
-    out: list[list[RunSpec]] = []
+    return [[specs[i] for i in g] for g in _groups([max_env_steps(s) for s in specs], slots,
+                                                   task_seconds, speed)]
+
+
+def _groups(steps: Sequence[int], slots: int, task_seconds: float,
+            speed: float) -> list[list[int]]:
+    cap = max(1, math.ceil(len(steps) / (TASKS_PER_SLOT * max(slots, 1))))
+    out: list[list[int]] = []
     cost = 0.0
-    for spec in specs:
-        c = max_env_steps(spec) / speed
+    for i, n in enumerate(steps):
+        c = n / speed
         if not out or len(out[-1]) >= cap or cost + c > task_seconds:
             out.append([])
             cost = 0.0
-        out[-1].append(spec)
+        out[-1].append(i)
         cost += c
     return out
 
@@ -106,38 +134,118 @@ def batches(specs: Sequence[RunSpec], slots: int, task_seconds: float = TASK_SEC
 # --- collecting results ------------------------------------------------------------------------
 
 class _Sink:
-    """Writes outcomes to the store, counts progress and collects failures."""
+    """Hands outcomes to the store, counts progress and collects failures."""
 
-    def __init__(self, store: results.Store, specs: Sequence[RunSpec], prog: Progress) -> None:
+    def __init__(self, store: results.Store, items: Sequence[Item], prog: Progress) -> None:
         self.store, self.prog = store, prog
-        self.specs = {s.run_id: s for s in specs}
+        self.specs = dict(items)
         self.failures: list[dict[str, str]] = []
 
     def take(self, outcomes: Sequence[Outcome]) -> None:
-        """Write every successful run (unless its file exists) and record the failures."""
+        """Buffer every successful run for writing and record the failures."""
         for run_id, arrays, error in outcomes:
-            spec = self.specs[run_id]
             if error is not None or arrays is None:
-                self.fail(spec, error or "no result")
+                self.fail(run_id, error or "no result")
                 continue
-            if not self.store.has(run_id):
-                self.store.write(spec, arrays)
+            self.store.add(run_id, arrays)
             self.prog.update(1, int(np.sum(arrays["steps"])))
 
-    def fail(self, spec: RunSpec, error: str) -> None:
+    def fail(self, run_id: str, error: str) -> None:
         """Record one failed run."""
-        self.failures.append({"run_id": spec.run_id, "condition": spec.condition, "error": error})
+        self.failures.append({"run_id": run_id, "condition": self.specs[run_id].condition,
+                              "error": error})
         self.prog.update(1)
 
+    def tick(self) -> None:
+        """Write a part if one is due; redraw progress."""
+        self.store.flush(force=False)
+        self.prog.tick()
 
-# --- backends ----------------------------------------------------------------------------------
 
-def _run_serial(specs: list[RunSpec], sink: _Sink, run_fn: RunFn | None) -> None:
-    """Run every spec in this process, writing each result as it comes."""
-    fn = run_fn or default_run_fn()
-    for spec in specs:
-        sink.take(run_batch([spec], fn))
+# --- serial: a child process -------------------------------------------------------------------
 
+def _die_with_parent() -> None:
+    """Ask Linux to kill this process when its parent dies (no-op elsewhere)."""
+    if sys.platform.startswith("linux"):
+        with contextlib.suppress(OSError, AttributeError):
+            ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+
+
+def _child_main(conn: Any, run_fn: RunFn | None) -> None:
+    """The serial child: run each ``(run_id, spec)`` received, send its outcome back."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the driver handles Ctrl-C
+    _die_with_parent()
+    while True:
+        try:
+            item = conn.recv()
+        except EOFError:
+            return
+        if item is None:
+            return
+        run_id, spec = item
+        conn.send(run_batch([spec], run_fn, [run_id])[0])
+
+
+class _Child:
+    """One child process that runs specs; restarted if it dies."""
+
+    def __init__(self, run_fn: RunFn | None) -> None:
+        self.run_fn, self.proc, self.conn = run_fn, None, None
+
+    def _start(self) -> None:
+        ctx = mp.get_context("spawn")
+        self.conn, theirs = ctx.Pipe()
+        self.proc = ctx.Process(target=_child_main, args=(theirs, self.run_fn), daemon=True)
+        self.proc.start()
+        theirs.close()
+
+    def run(self, item: Item, tick: Callable[[], None]) -> Outcome:
+        """Run one spec in the child; Ctrl-C (KeyboardInterrupt) is raised here at once."""
+        if self.proc is None or not self.proc.is_alive():
+            self._start()
+        assert self.conn is not None and self.proc is not None
+        try:
+            self.conn.send(item)
+        except OSError:  # the idle child died: start another one
+            self.close()
+            self._start()
+            assert self.conn is not None
+            self.conn.send(item)
+        while not self.conn.poll(0.2):
+            if not self.proc.is_alive():
+                code = self.proc.exitcode
+                self.close()
+                return item[0], None, f"the run's process died (exit code {code})"
+            tick()
+        try:
+            return self.conn.recv()
+        except EOFError:
+            self.close()
+            return item[0], None, "the run's process died while sending its result"
+
+    def close(self) -> None:
+        """Stop the child (kill it if it is busy)."""
+        if self.proc is not None:
+            if self.proc.is_alive():
+                self.proc.kill()
+            self.proc.join()
+            self.proc = None
+        if self.conn is not None:
+            self.conn.close()
+            self.conn = None
+
+
+def _run_serial(items: list[Item], sink: _Sink, run_fn: RunFn | None) -> None:
+    """Run every spec in a child process, handing each result to the sink as it comes."""
+    child = _Child(run_fn)
+    try:
+        for item in items:
+            sink.take([child.run(item, sink.tick)])
+    finally:
+        child.close()
+
+
+# --- Ray ---------------------------------------------------------------------------------------
 
 @functools.cache
 def _remote_batch() -> Any:
@@ -147,47 +255,174 @@ def _remote_batch() -> Any:
     return ray.remote(num_cpus=1, max_retries=MAX_RETRIES)(run_batch)
 
 
-def _probe(address: str, timeout: float = 5.0) -> None:
-    """Fail fast (Ray itself retries for minutes) if a ``HOST:PORT`` address does not answer."""
-    host, sep, port = address.rpartition(":")
-    if not sep or not port.isdigit() or "://" in address:
-        return  # "auto", "ray://..." and the like: leave them to Ray
+def _split(address: str) -> tuple[str, int] | None:
+    body = address.removeprefix("ray://")
+    host, sep, port = body.rpartition(":")
+    return (host.strip("[]"), int(port)) if sep and port.isdigit() and host else None
+
+
+def check_head(address: str, timeout: float = HEAD_TIMEOUT) -> None:
+    """Raise :class:`UserError` within about ``timeout`` s unless a Ray head answers.
+
+    ``HOST:PORT`` must accept a TCP connection, complete a gRPC handshake and answer the
+    GCS's cluster-id call (an authentication error also counts as Ray answering). A
+    ``ray://`` address is checked up to the handshake; ``auto`` is left to Ray. Ctrl-C
+    interrupts every wait.
+    """
+    where = _split(address)
+    if where is None:
+        if address != "auto":
+            raise UserError(f"--address {address!r}: expected HOST:PORT (the head's GCS "
+                            "address printed by `ray start --head`), ray://HOST:PORT or auto")
+        return
+    hint = "start one with `ray start --head` (see docs/cluster.md)"
     try:
-        socket.create_connection((host, int(port)), timeout=timeout).close()
+        socket.create_connection(where, timeout=timeout).close()
     except OSError as exc:
-        raise UserError(f"cannot reach a Ray head at {address}: {exc}; start one with "
-                        "`ray start --head` (see docs/cluster.md)") from None
+        raise UserError(f"cannot reach a Ray head at {address}: {exc}; {hint}") from None
+    import grpc
+
+    channel = grpc.insecure_channel(f"{where[0]}:{where[1]}")
+    try:
+        ready = grpc.channel_ready_future(channel)
+        deadline = time.monotonic() + timeout
+        while not ready.done():
+            if time.monotonic() > deadline:
+                ready.cancel()
+                raise UserError(f"{address} accepts connections but is not a Ray head (no "
+                                f"gRPC handshake within {timeout:g} s); {hint}")
+            time.sleep(0.05)
+        if not address.startswith("ray://"):
+            _ask_gcs(channel, address, timeout, hint)
+    finally:
+        channel.close()
+
+
+def _ask_gcs(channel: Any, address: str, timeout: float, hint: str) -> None:
+    import grpc
+
+    try:
+        from ray.core.generated import gcs_service_pb2, gcs_service_pb2_grpc
+    except ImportError:  # another Ray layout: the handshake is all we check
+        return
+    stub = gcs_service_pb2_grpc.NodeInfoGcsServiceStub(channel)
+    call = stub.GetClusterId.future(gcs_service_pb2.GetClusterIdRequest(), timeout=timeout)
+    while not call.done():
+        time.sleep(0.05)
+    code = call.code()
+    if code in (grpc.StatusCode.OK, grpc.StatusCode.UNAUTHENTICATED):
+        return
+    raise UserError(f"{address} speaks gRPC but is not a Ray head (cluster-id call: "
+                    f"{code.name}); {hint}")
+
+
+def _fsize_limit() -> int | None:
+    soft, _ = resource.getrlimit(resource.RLIMIT_FSIZE)
+    return None if soft == resource.RLIM_INFINITY else soft
+
+
+def _start_local(workers: int | None) -> dict[str, Any]:
+    """Start a private local Ray instance (raises :class:`RunError` with one line)."""
+    import ray
+
+    options: dict[str, Any] = dict(address="local", num_cpus=workers or os.cpu_count() or 1,
+                                   include_dashboard=False, log_to_driver=False)
+    limit = _fsize_limit()
+    if limit is not None:
+        if limit < RAY_MIN_FSIZE:
+            raise RunError(f"a file-size limit (ulimit -f) of {limit} bytes is set; a local Ray "
+                           f"instance needs files of at least {RAY_MIN_FSIZE >> 20} MiB (its "
+                           "object store); raise the limit or use --backend serial")
+        options["object_store_memory"] = min(limit // 2, 2 * 2**30)
+    try:
+        ray.init(**options)
+    except KeyboardInterrupt:
+        ray.shutdown()
+        raise
+    except Exception as exc:  # noqa: BLE001 - any start-up failure becomes one line
+        with contextlib.suppress(Exception):
+            ray.shutdown()
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise RunError(f"cannot start a local Ray instance: {first}; see "
+                       "/tmp/ray/session_latest/logs, or use --backend serial") from None
+    node = ray._private.worker._global_node  # noqa: SLF001 - the session folder to clean up
+    return {"ray_session_dir": node.get_session_dir_path()} if node is not None else {}
+
+
+WATCHDOG = """
+import os, signal, sys, time
+sys.stdin.read()  # returns when the driver exits, however it exits
+time.sleep(2.0)   # let a normal shutdown finish first
+mark = sys.argv[1]
+def ours(pid):
+    try:
+        if mark in open(f"/proc/{pid}/cmdline", "rb").read().decode(errors="replace"):
+            return True
+        return any(mark in os.readlink(f"/proc/{pid}/fd/{fd}")
+                   for fd in os.listdir(f"/proc/{pid}/fd"))
+    except OSError:
+        return False
+for pid in [int(p) for p in os.listdir("/proc") if p.isdigit() and int(p) != os.getpid()]:
+    if ours(pid):
+        try:
+            os.kill(pid, signal.SIGKILL)
+        except OSError:
+            pass
+"""
+
+
+def kill_ray_session(session_dir: str) -> None:
+    """Kill every process that belongs to a local Ray session folder (Linux)."""
+    if sys.platform.startswith("linux") and session_dir:
+        subprocess.run([sys.executable, "-c", WATCHDOG.replace("time.sleep(2.0)", ""),
+                        session_dir], input="", text=True, timeout=60, check=False,
+                       capture_output=True)
+
+
+def _watchdog(session_dir: str) -> subprocess.Popen | None:
+    """A process that kills the local Ray session when this driver exits (Linux)."""
+    if not sys.platform.startswith("linux"):
+        return None
+    return subprocess.Popen([sys.executable, "-c", WATCHDOG, session_dir],
+                            stdin=subprocess.PIPE, start_new_session=True,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
 
 
 @contextlib.contextmanager
-def ray_session(workers: int | None, address: str | None) -> Iterator[int]:
+def ray_session(workers: int | None, address: str | None,
+                info: dict[str, Any] | None = None) -> Iterator[int]:
     """Connect to the cluster at ``address``, or start a local instance; yield slots.
 
     Slots is ``workers`` or the cluster's CPU count. A session this function opened is
-    shut down on exit; one already open in the process is left alone.
+    shut down on exit; one already open in the process is left alone. ``info`` receives
+    ``ray_session_dir`` of a local instance (for cleaning up after a killed driver).
     """
     import ray
 
-    opened = not ray.is_initialized()
+    opened, watchdog = not ray.is_initialized(), None
     if opened and address:
-        _probe(address)
+        check_head(address)
         try:
             ray.init(address=address, log_to_driver=False)
         except (ConnectionError, ValueError, RuntimeError) as exc:
             raise UserError(f"cannot connect to Ray at {address}: {exc}") from None
     elif opened:
-        ray.init(address="local", num_cpus=workers or os.cpu_count() or 1,
-                 include_dashboard=False, log_to_driver=False)
+        started = _start_local(workers)
+        if info is not None:
+            info.update(started)
+        watchdog = _watchdog(started.get("ray_session_dir", ""))
     try:
         yield workers or max(1, int(ray.cluster_resources().get("CPU", 1)))
     finally:
         if opened:
             ray.shutdown()
+        if watchdog is not None and watchdog.stdin is not None:
+            watchdog.stdin.close()  # it cleans up whatever shutdown left, then exits
 
 
-def _run_ray(groups: list[list[RunSpec]], sink: _Sink, run_fn: RunFn | None,
+def _run_ray(groups: list[list[Item]], sink: _Sink, run_fn: RunFn | None,
              window: int) -> None:
-    """Keep up to ``window`` tasks in flight; write each task's runs as it finishes."""
+    """Keep up to ``window`` tasks in flight; hand each task's runs to the sink."""
     import ray
 
     remote, fn = _remote_batch(), ray.put(run_fn) if run_fn is not None else None
@@ -196,35 +431,35 @@ def _run_ray(groups: list[list[RunSpec]], sink: _Sink, run_fn: RunFn | None,
         while queue or flying:
             while queue and len(flying) < window:
                 group = queue.popleft()
-                flying[remote.remote(group, fn)] = group
+                flying[remote.remote([s for _, s in group], fn, [r for r, _ in group])] = group
             ready, _ = ray.wait(list(flying), num_returns=1, timeout=1.0)
             for ref in ready:
                 _collect(ref, flying.pop(ref), sink)
-            sink.prog.tick()
+            sink.tick()
     except BaseException:
         for ref in flying:
             ray.cancel(ref, force=True)
         raise
 
 
-def _collect(ref: Any, group: list[RunSpec], sink: _Sink) -> None:
-    """Write a finished task's runs, or fail its runs if Ray gave up on it."""
+def _collect(ref: Any, group: list[Item], sink: _Sink) -> None:
+    """Hand a finished task's runs to the sink, or fail its runs if Ray gave up on it."""
     import ray
 
     try:
         outcomes = ray.get(ref)
     except ray.exceptions.RayError as exc:
-        for spec in group:
-            sink.fail(spec, f"{type(exc).__name__}: {exc}")
+        for run_id, _ in group:
+            sink.fail(run_id, f"{type(exc).__name__}: {exc}")
         return
     sink.take(outcomes)
 
 
 # --- the entry point ---------------------------------------------------------------------------
 
-def _order(specs: Sequence[RunSpec]) -> list[RunSpec]:
+def _order(items: Sequence[Item]) -> list[Item]:
     """Replicate-major order, so an interrupted study has a few of every condition."""
-    return sorted(specs, key=lambda s: s.replicate)
+    return sorted(items, key=lambda item: item[1].replicate)
 
 
 def _check_options(backend: str, workers: int | None) -> None:
@@ -234,63 +469,142 @@ def _check_options(backend: str, workers: int | None) -> None:
         raise UserError(f"--workers must be >= 1, got {workers}")
 
 
+def _say(progress: bool, text: str) -> None:
+    if progress:
+        print(text, file=sys.stderr)
+
+
+def _prepare(store: results.Store, progress: bool) -> tuple[list[Item], dict[str, Any]]:
+    """Under the lock: mark dead sessions, verify files, set aside bad ones; the runs to do."""
+    dead = [s for s in store.manifest.get("sessions", []) if s.get("status") == "running"]
+    for s in dead:
+        ray_dir = s.get("ray_session_dir") or ""
+        kill_ray_session(ray_dir)
+        _say(progress, f"{store.root}: session {s.get('started')} (pid {s.get('pid', '?')}) "
+                       "died without recording its end; marked as died"
+                       + ("; leftover processes of its local Ray stopped" if ray_dir else ""))
+    store.mark_dead_sessions()
+    found = store.check()
+    moved = results.set_aside(store.root, found.bad) if found.bad else []
+    for m in moved:
+        _say(True, f"{store.root}: {m['file']} fails verification ({m['reason']}); moved to "
+                   f"{m['moved_to']}; its runs will be run again")
+    if found.bad:
+        store.check()
+    pending = _order([(r, s) for r, s in zip(store.run_ids, store.study.specs, strict=True)
+                      if not store.has(r)])
+    return pending, {"set_aside": moved, "died_sessions": len(dead)} if moved or dead else {}
+
+
 def run_study(study: Study, out_root: str | Path = "results", backend: str = "ray",
               workers: int | None = None, address: str | None = None, resume: bool = False,
               run_fn: RunFn | None = None, progress: bool = True) -> Path:
-    """Run every run of ``study`` that has no result file yet; return the results folder.
+    """Run every run of ``study`` that has no verified result yet; return the results folder.
 
     Args:
         study: A loaded study (:func:`tamerbench.study.load_study`).
         out_root: Results root; the study's folder is ``out_root/<study name>``.
-        backend: ``"ray"`` or ``"serial"`` (in-process).
+        backend: ``"ray"`` or ``"serial"`` (a child process).
         workers: Ray slots: CPUs of a local instance, or at most this many tasks at once on
             a cluster. Default: all CPUs.
         address: Ray cluster address (default: ``$RAY_ADDRESS``, else a local instance).
         resume: Allow a folder that already holds some runs of this study; run the rest.
-        run_fn: The run function (default :func:`tamerbench.run.run`).
+        run_fn: The run function (default :func:`tamerbench.run.run`); it must be picklable.
         progress: Report progress on stderr.
 
     Raises:
-        UserError: bad options, a folder of another study, or existing runs without resume.
+        UserError: bad options, an address that is not a Ray head, a folder of another
+            study or locked by another session, existing runs without resume.
         StudyFailed: some runs raised; the others were written.
-        KeyboardInterrupt: after writing the manifest and stopping Ray; only whole run files
-            remain.
+        RunError: results could not be written (disk full, file-size limit, ...) or Ray
+            could not start; the manifest lists the runs that were not written.
+        KeyboardInterrupt: after writing finished runs and the manifest and stopping Ray;
+            only whole files remain.
     """
     _check_options(backend, workers)
     address = (address or os.environ.get("RAY_ADDRESS") or None) if backend == "ray" else None
+    if address:
+        check_head(address)
     store = results.open_store(study, out_root, resume=resume)
-    pending = _order([s for s in study.specs if not store.has(s.run_id)])
-    if not pending:
-        if progress:
-            print(f"{store.root}: all {len(study.specs)} runs done; nothing to run",
-                  file=sys.stderr)
-        return store.root
-    session = ray_session(workers, address) if backend == "ray" else contextlib.nullcontext(1)
-    with session as slots:
-        store.begin(backend=backend, workers=workers, address=address, runs_todo=len(pending))
-        sink = _Sink(store, pending, Progress(len(pending), enabled=progress))
-        _execute(pending, sink, backend, run_fn, slots, workers is not None and bool(address))
+    store.acquire()
+    try:
+        pending, noted = _prepare(store, progress)
+        if not pending:
+            _nothing_to_do(store, noted, progress)
+            return store.root
+        if backend == "serial" and run_fn is None:
+            run_fn = default_run_fn()  # resolved here, sent to the child by reference
+        info: dict[str, Any] = {}
+        session = ray_session(workers, address, info) if backend == "ray" else \
+            contextlib.nullcontext(1)
+        with session as slots:
+            try:
+                store.begin(backend=backend, workers=workers, address=address,
+                            runs_todo=len(pending), **info, **noted)
+            except OSError as exc:
+                raise RunError(f"cannot write results: {results.io_reason(exc)}") from None
+            sink = _Sink(store, pending, Progress(len(pending), enabled=progress))
+            _execute(pending, sink, backend, run_fn, slots, workers is not None and bool(address))
+    finally:
+        store.release()
     if sink.failures:
         raise StudyFailed(sink.failures, len(study.specs))
     return store.root
 
 
-def _execute(pending: list[RunSpec], sink: _Sink, backend: str, run_fn: RunFn | None,
+def _nothing_to_do(store: results.Store, noted: dict[str, Any], progress: bool) -> None:
+    if noted or store.manifest.get("status") != "complete":
+        store.manifest.update(status="complete", runs_done=len(store.done))
+        store.manifest.setdefault("checks", []).append({"at": results._now(), **noted})
+        store.write_manifest()
+    _say(progress, f"{store.root}: all {len(store.run_ids)} runs done; nothing to run")
+
+
+def _execute(pending: list[Item], sink: _Sink, backend: str, run_fn: RunFn | None,
              slots: int, strict: bool) -> None:
     """Run ``pending`` and record the session's end in the manifest, however it ends."""
-    status = "interrupted"
+    status, error = "interrupted", None
     try:
         if backend == "serial":
             _run_serial(pending, sink, run_fn)
         else:
-            _run_ray(batches(pending, slots), sink, run_fn, slots if strict else 2 * slots)
+            groups = _groups([max_env_steps(s) for _, s in pending], slots, TASK_SECONDS,
+                             STEPS_PER_SECOND)
+            _run_ray([[pending[i] for i in g] for g in groups], sink, run_fn,
+                     slots if strict else 2 * slots)
+        sink.store.flush()
         status = "failed" if sink.failures else "complete"
+    except results.WriteError as exc:
+        status, error = "failed", exc.error
     except Exception:
         status = "failed"
         raise
     finally:
-        sink.prog.close()
+        _close(sink, status, error)
+
+
+def _close(sink: _Sink, status: str, error: OSError | None) -> None:
+    """Write what is buffered (if possible), then the session's end; one line on I/O faults."""
+    sink.prog.close()
+    if error is None:
+        try:
+            sink.store.flush()
+        except results.WriteError as exc:
+            status, error = "failed", exc.error
+    unwritten = sink.store.buffered
+    if error is not None:
+        reason = f"not written: {results.io_reason(error)}"
+        sink.failures += [{"run_id": r, "condition": sink.specs[r].condition, "error": reason}
+                          for r in unwritten]
+    try:
         sink.store.finish(status, sink.failures)
+        recorded = "listed in the manifest's failures"
+    except OSError as exc:
+        recorded = f"the manifest could not be updated either ({results.io_reason(exc)})"
+    if error is not None:
+        raise RunError(f"cannot write results: {results.io_reason(error)}; {len(unwritten)} "
+                       f"finished runs were not written ({recorded}); fix the cause and run "
+                       "again with --resume") from None
 
 
 def cli_run(args: Any) -> int:
@@ -302,6 +616,9 @@ def cli_run(args: Any) -> int:
     except StudyFailed as exc:
         print(exc.failures[0]["error"], file=sys.stderr)
         print(f"tamerbench run: {exc}", file=sys.stderr)
+        return 1
+    except RunError as exc:
+        print(f"tamerbench run: error: {exc}", file=sys.stderr)
         return 1
     print(f"results: {root} ({len(study.specs)} runs); report: tamerbench report {root}")
     return 0
