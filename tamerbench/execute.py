@@ -25,7 +25,6 @@ import contextlib
 import ctypes
 import functools
 import math
-import multiprocessing as mp
 import os
 import resource
 import signal
@@ -171,68 +170,86 @@ def _die_with_parent() -> None:
             ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
 
 
-def _child_main(conn: Any, run_fn: RunFn | None) -> None:
-    """The serial child: run each ``(run_id, spec)`` received, send its outcome back."""
+def _child_main(read_fd: int, write_fd: int) -> None:
+    """The serial child: receive the run function, then run each ``(run_id, spec)``."""
+    from multiprocessing.connection import Connection
+
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the driver handles Ctrl-C
     _die_with_parent()
-    while True:
-        try:
-            item = conn.recv()
-        except EOFError:
-            return
-        if item is None:
-            return
-        run_id, spec = item
-        conn.send(run_batch([spec], run_fn, [run_id])[0])
+    inbox, outbox = Connection(read_fd, writable=False), Connection(write_fd, readable=False)
+    try:
+        run_fn = inbox.recv()
+        while (item := inbox.recv()) is not None:
+            run_id, spec = item
+            outbox.send(run_batch([spec], run_fn, [run_id])[0])
+    except (EOFError, BrokenPipeError):
+        return
+
+
+CHILD = ("import sys; from tamerbench.execute import _child_main; "
+         "_child_main(*map(int, sys.argv[1:]))")
 
 
 class _Child:
-    """One child process that runs specs; restarted if it dies."""
+    """One child process that runs specs (a fresh interpreter); restarted if it dies."""
 
     def __init__(self, run_fn: RunFn | None) -> None:
-        self.run_fn, self.proc, self.conn = run_fn, None, None
+        self.run_fn = run_fn
+        self.proc: subprocess.Popen | None = None
+        self.inbox: Any = None
+        self.outbox: Any = None
 
     def _start(self) -> None:
-        ctx = mp.get_context("spawn")
-        self.conn, theirs = ctx.Pipe()
-        self.proc = ctx.Process(target=_child_main, args=(theirs, self.run_fn), daemon=True)
-        self.proc.start()
-        theirs.close()
+        from multiprocessing.connection import Connection
+
+        to_child, from_parent = os.pipe()
+        to_parent, from_child = os.pipe()
+        env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in sys.path if p))
+        self.proc = subprocess.Popen([sys.executable, "-c", CHILD, str(to_child),
+                                      str(from_child)], pass_fds=(to_child, from_child),
+                                     env=env, stdin=subprocess.DEVNULL)
+        os.close(to_child)
+        os.close(from_child)
+        self.outbox = Connection(from_parent, readable=False)
+        self.inbox = Connection(to_parent, writable=False)
+        self.outbox.send(self.run_fn)
 
     def run(self, item: Item, tick: Callable[[], None]) -> Outcome:
         """Run one spec in the child; Ctrl-C (KeyboardInterrupt) is raised here at once."""
-        if self.proc is None or not self.proc.is_alive():
-            self._start()
-        assert self.conn is not None and self.proc is not None
-        try:
-            self.conn.send(item)
-        except OSError:  # the idle child died: start another one
-            self.close()
-            self._start()
-            assert self.conn is not None
-            self.conn.send(item)
-        while not self.conn.poll(0.2):
-            if not self.proc.is_alive():
-                code = self.proc.exitcode
+        for attempt in (0, 1):
+            if self.proc is None or self.proc.poll() is not None:
+                self.close()
+                self._start()
+            try:
+                self.outbox.send(item)
+                break
+            except OSError:  # the idle child died: start another one
+                self.close()
+                if attempt:
+                    raise
+        while not self.inbox.poll(0.2):
+            if self.proc is not None and self.proc.poll() is not None:
+                code = self.proc.returncode
                 self.close()
                 return item[0], None, f"the run's process died (exit code {code})"
             tick()
         try:
-            return self.conn.recv()
-        except EOFError:
+            return self.inbox.recv()
+        except (EOFError, OSError):
             self.close()
             return item[0], None, "the run's process died while sending its result"
 
     def close(self) -> None:
         """Stop the child (kill it if it is busy)."""
+        for conn in (self.inbox, self.outbox):
+            if conn is not None:
+                conn.close()
+        self.inbox = self.outbox = None
         if self.proc is not None:
-            if self.proc.is_alive():
+            if self.proc.poll() is None:
                 self.proc.kill()
-            self.proc.join()
+            self.proc.wait()
             self.proc = None
-        if self.conn is not None:
-            self.conn.close()
-            self.conn = None
 
 
 def _run_serial(items: list[Item], sink: _Sink, run_fn: RunFn | None) -> None:

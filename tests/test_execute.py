@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import io
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -11,6 +12,7 @@ import time
 from pathlib import Path
 
 import pandas as pd
+import pyarrow.parquet
 import pytest
 
 from tamerbench import cli, execute, results
@@ -65,65 +67,82 @@ def assert_same_runs(frame: pd.DataFrame, reference: pd.DataFrame) -> None:
     pd.testing.assert_frame_equal(frame, reference)
 
 
-class Counting:
-    """fake_run that counts its calls; optionally fails on some runs."""
+def counted(tmp_path: Path, **kwargs) -> fake_run.Counted:
+    return fake_run.Counted(tmp_path / f"calls-{len(list(tmp_path.glob('calls-*')))}.log",
+                            **kwargs)
 
-    def __init__(self, fail: Exception | type[BaseException] | None = None, after: int = 0):
-        self.calls, self.fail, self.after = 0, fail, after
 
-    def __call__(self, spec):
-        self.calls += 1
-        if self.fail is not None and self.calls > self.after:
-            raise self.fail
-        return fake(spec)
+def driver(*args: str, fn: str = "fake", log: Path | str = "-", prefix: tuple = (),
+           **kwargs) -> subprocess.Popen:
+    """``tamerbench ARGS`` in a new process with the fake run function ``fn``."""
+    env = {k: v for k, v in os.environ.items() if k != "RAY_ADDRESS"}
+    return subprocess.Popen([*prefix, sys.executable, str(DATA / "cli_driver.py"), fn, str(log),
+                             *args], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, **kwargs)
+
+
+def finish(proc: subprocess.Popen, timeout: float = 120) -> tuple[int, str]:
+    try:
+        _, err = proc.communicate(timeout=timeout)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    return proc.returncode, err
+
+
+def wait_for(condition, timeout: float = 120.0) -> None:
+    deadline = time.monotonic() + timeout
+    while not condition():
+        assert time.monotonic() < deadline, "timed out waiting"
+        time.sleep(0.1)
+
+
+def run_args(path: Path, out: Path, *extra: str) -> list[str]:
+    return ["run", str(path), "--out", str(out), "--backend", "serial", *extra]
 
 
 # --- serial ------------------------------------------------------------------------------------
 
 def test_serial_runs_everything_once_and_resume_does_nothing(tmp_path):
     study = load_study(study_file(tmp_path))
-    count = Counting()
+    count = counted(tmp_path)
     root = run_study(study, tmp_path / "out", backend="serial", run_fn=count, progress=False)
-    assert count.calls == len(study.specs) == 16
-    assert len(results.run_files(root)) == 16
+    assert sorted(fake_run.calls(count.log)) == sorted(s.run_id for s in study.specs)
+    assert results.load(root)["run_id"].nunique() == 16
     before = mtimes(root)
-    again = Counting(fail=AssertionError("must not run"))
+    again = counted(tmp_path)
     run_study(study, tmp_path / "out", backend="serial", resume=True, run_fn=again)
-    assert again.calls == 0 and mtimes(root) == before
+    assert fake_run.calls(again.log) == [] and mtimes(root) == before
     with pytest.raises(UserError, match="--resume"):
         run_study(study, tmp_path / "out", backend="serial", run_fn=again)
 
 
-def test_ctrl_c_leaves_whole_files_and_resume_finishes(tmp_path, monkeypatch, capsys):
-    path = study_file(tmp_path)
-    out = tmp_path / "out"
-    interrupting = Counting(KeyboardInterrupt, after=5)
-    monkeypatch.setattr(execute, "default_run_fn", lambda: interrupting)
-    assert cli.main(["run", str(path), "--out", str(out), "--backend", "serial"]) == 130
+def test_ctrl_c_in_a_long_serial_run_exits_130_with_whole_files(tmp_path):
+    """The run never returns (it loops in C); SIGINT must still stop the study at once."""
+    path, out = study_file(tmp_path), tmp_path / "out"
+    proc = driver(*run_args(path, out), fn="spin", log=tmp_path / "spinning")
+    try:
+        wait_for(lambda: (tmp_path / "spinning").exists() or proc.poll() is not None)
+        proc.send_signal(signal.SIGINT)
+        code, err = finish(proc, timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert code == 130, err
     root = out / "tiny"
-    assert len(results.run_files(root)) == 5
+    assert results.load(root)["run_id"].nunique() == 8  # the 8 finished runs were written
     assert list(root.rglob("*.tmp")) == []
     assert results.load_manifest(root)["status"] == "interrupted"
-    assert cli.main(["run", str(path), "--out", str(out), "--backend", "serial"]) == 2
-    assert "--resume" in capsys.readouterr().err
-    monkeypatch.setattr(execute, "default_run_fn", lambda: fake)
-    assert cli.main(["run", str(path), "--out", str(out), "--backend", "serial",
-                     "--resume"]) == 0
+    run_study(load_study(path), out, backend="serial", resume=True, run_fn=fake, progress=False)
     assert_same_runs(results.load(root), serial_reference(tmp_path, path))
-    manifest = results.load_manifest(root)
-    assert manifest["status"] == "complete" and len(manifest["sessions"]) == 2
+    assert len(results.load_manifest(root)["sessions"]) == 2
 
 
 def test_failing_runs_exit_1_and_the_others_are_written(tmp_path, monkeypatch, capsys):
     path = study_file(tmp_path)
     study = load_study(path)
-    bad = {study.specs[3].run_id}
-
-    def flaky(spec):
-        if spec.run_id in bad:
-            raise RuntimeError("engine exploded")
-        return fake(spec)
-
+    flaky = counted(tmp_path, fail_on=(study.specs[3].run_id,))
     monkeypatch.setattr(execute, "default_run_fn", lambda: flaky)
     out = tmp_path / "out"
     assert cli.main(["run", str(path), "--out", str(out), "--backend", "serial"]) == 1
@@ -131,11 +150,22 @@ def test_failing_runs_exit_1_and_the_others_are_written(tmp_path, monkeypatch, c
     assert "1 of 16 runs failed" in err and "engine exploded" in err
     manifest = results.load_manifest(out / "tiny")
     assert manifest["status"] == "failed" and manifest["sessions"][0]["failures"]
-    assert len(results.run_files(out / "tiny")) == 15
+    assert results.load(out / "tiny")["run_id"].nunique() == 15
     with pytest.raises(StudyFailed):
         run_study(study, out, backend="serial", resume=True, run_fn=flaky, progress=False)
     run_study(study, out, backend="serial", resume=True, run_fn=fake, progress=False)
-    assert len(results.run_files(out / "tiny")) == 16
+    assert_same_runs(results.load(out / "tiny"), serial_reference(tmp_path, path))
+
+
+def test_a_run_that_kills_its_process_fails_alone(tmp_path):
+    study = load_study(study_file(tmp_path, runs=1))
+    markers = tmp_path / "m"
+    markers.mkdir()
+    victim = study.specs[1].run_id
+    with pytest.raises(StudyFailed, match="1 of 4 runs failed.*process died"):
+        run_study(study, tmp_path / "out", backend="serial", progress=False,
+                  run_fn=CrashOnce(markers, (victim,)))
+    assert results.load(tmp_path / "out" / "tiny")["run_id"].nunique() == 3
 
 
 def test_bad_options_write_nothing(tmp_path):
@@ -153,6 +183,149 @@ def test_cli_run_with_the_real_engine(tmp_path, capsys):
     frame = results.load(tmp_path / "out" / "tiny")
     assert len(frame) == 8 * 20 and frame["episode"].max() == 20
     assert (frame["steps"] > 0).all()
+
+
+# --- damaged files, the lock -------------------------------------------------------------------
+
+@pytest.mark.parametrize("how", ["truncated", "garbage", "short", "copy"])
+def test_resume_sets_aside_damaged_files_and_reruns_exactly_their_runs(tmp_path, capsys, how):
+    from test_results import damage
+
+    path = study_file(tmp_path)
+    study = load_study(path)
+    root = run_study(study, tmp_path / "out", backend="serial", run_fn=fake, progress=False)
+    parts = results.part_files(root)
+    assert len(parts) == 1  # fast runs: one part; split it so one file holds a few runs
+    store = results.open_store(study, tmp_path / "out", resume=True)
+    store.acquire()
+    table = pyarrow.parquet.read_table(parts[0])
+    ids = list(dict.fromkeys(table.column("run_id").to_pylist()))
+    parts[0].unlink()
+    store.manifest = results.load_manifest(root)
+    store.done = set()
+    for group in (ids[:5], ids[5:]):
+        for run_id in group:
+            spec = next(s for s in study.specs if s.run_id == run_id)
+            store.add(run_id, fake(spec))
+        store.flush()
+    store.release()
+    bad = damage(root, how)
+    lost = set(ids[:5]) if how != "copy" else set(ids[5:])
+    count = counted(tmp_path)
+    capsys.readouterr()
+    run_study(study, tmp_path / "out", backend="serial", resume=True, run_fn=count,
+              progress=False)
+    err = capsys.readouterr().err
+    assert f"episodes/{bad.name} fails verification" in err and "set-aside/" in err
+    assert sorted(fake_run.calls(count.log)) == sorted(lost)
+    assert (root / "set-aside" / bad.name).exists()
+    assert_same_runs(results.load(root), serial_reference(tmp_path, path))
+    session = results.load_manifest(root)["sessions"][-1]
+    assert session["set_aside"][0]["file"] == f"episodes/{bad.name}"
+
+
+def test_a_second_writer_exits_2_and_a_killed_one_is_taken_over(tmp_path):
+    path, out = study_file(tmp_path), tmp_path / "out"
+    first = driver(*run_args(path, out), fn="slow")
+    try:
+        wait_for(lambda: (results.lock_holder(out / "tiny") or {}).get("session"))
+        second = driver(*run_args(path, out, "--resume"))
+        code, err = finish(second, timeout=60)
+        assert code == 2, err
+        assert f"pid {first.pid} on host" in err and len(err.strip().splitlines()) == 1
+        os.kill(first.pid, signal.SIGKILL)
+        first.wait(timeout=30)
+    finally:
+        if first.poll() is None:
+            first.kill()
+            first.wait()
+    root = out / "tiny"
+    written = results.inspect(root).done
+    log = tmp_path / "third.log"
+    third = driver(*run_args(path, out, "--resume"), fn="counted", log=log)
+    code, err = finish(third)
+    assert code == 0, err
+    assert "died without recording its end" in err
+    assert_same_runs(results.load(root), serial_reference(tmp_path, path))
+    calls = fake_run.calls(log)  # every run exactly once over both sessions
+    assert len(calls) == len(set(calls)) and set(calls) == {
+        s.run_id for s in load_study(path).specs} - written
+    sessions = results.load_manifest(root)["sessions"]
+    assert [s["status"] for s in sessions] == ["died", "complete"]
+
+
+# --- I/O faults --------------------------------------------------------------------------------
+
+def _unshare() -> None:
+    if shutil.which("unshare") is None or subprocess.run(
+            ["unshare", "-rm", "true"], capture_output=True).returncode != 0:
+        pytest.skip("needs `unshare -rm` (user and mount namespaces) for a read-only or full "
+                    "file system as root")
+
+
+def test_a_read_only_out_is_exit_2_with_one_line(tmp_path):
+    path, out = study_file(tmp_path), tmp_path / "ro"
+    out.mkdir()
+    if os.geteuid() == 0:
+        _unshare()
+        prefix = ("unshare", "-rm", "sh", "-c", f'mount --bind "{out}" "{out}" && '
+                  f'mount -o remount,bind,ro "{out}" && exec "$0" "$@"')
+    else:
+        out.chmod(0o555)
+        prefix = ()
+    code, err = finish(driver(*run_args(path, out), prefix=prefix))
+    assert code == 2, err
+    assert len(err.strip().splitlines()) == 1 and "cannot create the results folder" in err
+    assert "Read-only file system" in err or "Permission denied" in err
+    assert list(out.iterdir()) == []
+
+
+def test_a_file_size_limit_refuses_a_local_ray_in_one_line(tmp_path):
+    path, out = study_file(tmp_path), tmp_path / "out"
+    prefix = ("bash", "-c", 'ulimit -f 2000 && exec "$0" "$@"')
+    code, err = finish(driver("run", str(path), "--out", str(out), prefix=prefix))
+    assert code == 1, err
+    assert len(err.strip().splitlines()) == 1 and "file-size limit" in err
+    assert "--backend serial" in err
+
+
+FAULTS = {"file-size limit": ("bash", "-c", 'ulimit -f 2000 && exec "$0" "$@"'),
+          "full disk": None}
+
+
+@pytest.mark.parametrize("fault", list(FAULTS))
+def test_write_faults_mid_study_are_exit_1_listed_and_resumable(tmp_path, fault):
+    path, out = study_file(tmp_path), tmp_path / "out"
+    path.write_text(path.read_text().replace("episodes = 20", "episodes = 40000"))
+    prefix = FAULTS[fault]
+    if prefix is None:
+        _unshare()
+        out.mkdir()
+        prefix = ("unshare", "-rm", "sh", "-c",
+                  f'mount -t tmpfs -o size=3m tmpfs "{out}" && exec "$0" "$@"')
+        # the tmpfs vanishes with the process: copy what it held out before it exits
+        copy = tmp_path / "copy"
+        prefix = ("unshare", "-rm", "sh", "-c",
+                  f'mount -t tmpfs -o size=3m tmpfs "{out}" && "$0" "$@"; c=$?; '
+                  f'cp -a "{out}/." "{copy}"; exit $c')
+        copy.mkdir()
+    code, err = finish(driver(*run_args(path, out), prefix=prefix), timeout=300)
+    if FAULTS[fault] is None:
+        out = tmp_path / "copy"
+    assert code == 1, err
+    lines = err.strip().splitlines()
+    assert "cannot write results" in lines[-1] and "--resume" in lines[-1], err
+    assert "Traceback" not in err
+    root = out / "tiny"
+    manifest = results.load_manifest(root)
+    failures = manifest["sessions"][-1]["failures"]
+    assert manifest["status"] == "failed" and failures
+    assert all(f["error"].startswith("not written") for f in failures)
+    assert list(root.rglob("*.tmp")) == [] and results.inspect(root).bad == []
+    run_study(load_study(path), out, backend="serial", resume=True, run_fn=fake,
+              progress=False)
+    frame = results.load(root)
+    assert frame["run_id"].nunique() == 16 and len(frame) == 16 * 40000
 
 
 # --- batching and progress ---------------------------------------------------------------------
@@ -217,9 +390,9 @@ def test_ray_matches_serial_with_the_real_engine_and_resume_is_a_no_op(tmp_path,
     assert_same_runs(results.load(root), reference)
     assert results.load_manifest(root)["backend"] == "ray"
     before = mtimes(root)
-    run_study(study, tmp_path / "out", backend="ray", resume=True,
-              run_fn=Counting(fail=AssertionError("must not run")))
-    assert mtimes(root) == before
+    count = counted(tmp_path)
+    run_study(study, tmp_path / "out", backend="ray", resume=True, run_fn=count)
+    assert mtimes(root) == before and fake_run.calls(count.log) == []
 
 
 @pytest.mark.slow

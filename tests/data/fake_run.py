@@ -77,3 +77,43 @@ class RecordNode:
         (Path(self.marker_dir) / f"{spec.run_id}.node").write_text(node)
         time.sleep(0.2)
         return fake_run(spec)
+
+
+class Counted:
+    """fake_run that appends its run id to ``log`` (a file: it counts across processes)."""
+
+    def __init__(self, log: str | Path, fail_on: tuple[str, ...] = (),
+                 interrupt_after: int | None = None) -> None:
+        self.log, self.fail_on, self.interrupt_after = str(log), fail_on, interrupt_after
+
+    def __call__(self, spec: RunSpec) -> dict[str, np.ndarray]:
+        with open(self.log, "a") as fh:
+            fh.write(f"{spec.run_id}\n")
+        if spec.run_id in self.fail_on:
+            raise RuntimeError("engine exploded")
+        return fake_run(spec)
+
+
+def calls(log: str | Path) -> list[str]:
+    """Run ids logged by :class:`Counted`, in call order."""
+    path = Path(log)
+    return path.read_text().split() if path.exists() else []
+
+
+class Spin:
+    """From replicate ``start`` on, a run that never returns within a test: it loops in C.
+
+    Like a long compiled episode loop, it never returns to the interpreter, so Python's
+    signal handlers cannot run in its process. It touches ``marker`` when it starts spinning.
+    """
+
+    def __init__(self, marker: str | Path, start: int = 2) -> None:
+        self.marker, self.start = str(marker), start
+
+    def __call__(self, spec: RunSpec) -> dict[str, np.ndarray]:
+        import re
+
+        if spec.replicate >= self.start:
+            Path(self.marker).touch()
+            re.match(r"(a+)+$", "a" * 60 + "b")  # catastrophic backtracking: years in C
+        return fake_run(spec)
