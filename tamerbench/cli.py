@@ -18,7 +18,7 @@ def _add_run(sub: argparse._SubParsersAction) -> None:
     p.add_argument("study", help="study file (TOML)")
     p.add_argument("--out", default="results", help="results root (default: results/)")
     p.add_argument("--backend", choices=("ray", "serial"), default="ray")
-    p.add_argument("--workers", type=int, default=None, 
+    p.add_argument("--workers", type=int, default=None,
                    help="worker processes (default: all cores)")
     p.add_argument("--address", default=None,
                    help="Ray cluster address (default: $RAY_ADDRESS, else local)")
@@ -40,6 +40,9 @@ def _add_report(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", default=None, help="output folder (default: reports/<study>)")
     p.add_argument("--band", choices=("ci", "se"), default="ci",
                    help="learning-curve band: 95%% CI (default) or standard error")
+    p.add_argument("--skip-bad", action="store_true",
+                   help="leave out results files that fail verification (the report says so)"
+                        " instead of refusing them")
     p.set_defaults(handler="tamerbench.report.render:cli_report")
 
 

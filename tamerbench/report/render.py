@@ -13,6 +13,7 @@ import html
 import os
 import re
 import secrets
+import sys
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -331,16 +332,20 @@ def _write_atomic(path: Path, data: bytes) -> None:
 
 def render(episodes: pd.DataFrame, manifest: Mapping[str, Any], band: str = "ci",
            end_window: int | Mapping[str, int] | None = None, alpha: float = 0.05,
-           seed: int = 0) -> Doc:
+           seed: int = 0, warnings: Sequence[str] = ()) -> Doc:
     """The report of the episode frame ``episodes`` as a :class:`Doc` (nothing written).
 
     ``end_window``: end-run window k (int, or task -> k; default 10 for mountain car,
     5 for cart pole). ``seed`` seeds the display-only bootstrap of the A12 CIs.
+    ``warnings`` (from :func:`tamerbench.results.read`) open the report.
     """
     rng = np.random.default_rng(seed)
     runs = stats.per_run_metrics(episodes, end_window)
     doc = Doc()
     _header(doc, manifest, runs)
+    if warnings:
+        doc.heading(2, "Warnings: read these first")
+        doc.bullets([f"WARNING: {w}" for w in warnings])
     _methods(doc, band, alpha)
     for task in sorted(runs["task"].unique()):
         doc.heading(2, f"Task: {task}")
@@ -378,11 +383,15 @@ def cli_report(args: argparse.Namespace) -> int:
 
     src = Path(args.results_dir)
     if not results.run_files(src):
-        raise UserError(f"no results in {src} (expected {src / 'runs'}/<run_id>.parquet)")
-    episodes, manifest = results.load(src), results.load_manifest(src)
+        raise UserError(f"no results in {src} (expected {src / 'episodes'}/*.parquet)")
+    got = results.read(src, skip_bad=getattr(args, "skip_bad", False))
+    episodes, manifest = got.frame, got.manifest
     if episodes.empty:
         raise UserError(f"no episodes in the results of {src}")
     out = Path(args.out) if args.out else Path("reports") / str(manifest.get("study", src.name))
-    build_report(episodes, manifest, out, band=getattr(args, "band", "ci"))
+    build_report(episodes, manifest, out, band=getattr(args, "band", "ci"),
+                 warnings=got.warnings)
+    for warning in got.warnings:
+        print(f"tamerbench report: warning: {warning}", file=sys.stderr)
     print(f"wrote {out / 'report.md'}, {out / 'report.html'} and {out / 'figures'}/")
     return 0
