@@ -368,18 +368,24 @@ def _start_local(workers: int | None) -> dict[str, Any]:
 
 WATCHDOG = """
 import os, signal, sys, time
-sys.stdin.read()  # returns when the driver exits, however it exits
+mark, driver = sys.argv[1], int(sys.argv[2])
+if "session_" not in os.path.basename(mark):
+    sys.exit(2)  # never act on a vague mark
+sys.stdin.read()  # returns when the driver closes the pipe or exits, however it exits
 time.sleep(2.0)   # let a normal shutdown finish first
-mark = sys.argv[1]
 def ours(pid):
+    if pid in (os.getpid(), driver):
+        return False
     try:
         if mark in open(f"/proc/{pid}/cmdline", "rb").read().decode(errors="replace"):
             return True
+        if not open(f"/proc/{pid}/comm").read().startswith("ray::"):
+            return False
         return any(mark in os.readlink(f"/proc/{pid}/fd/{fd}")
                    for fd in os.listdir(f"/proc/{pid}/fd"))
     except OSError:
         return False
-for pid in [int(p) for p in os.listdir("/proc") if p.isdigit() and int(p) != os.getpid()]:
+for pid in [int(p) for p in os.listdir("/proc") if p.isdigit()]:
     if ours(pid):
         try:
             os.kill(pid, signal.SIGKILL)
@@ -389,18 +395,22 @@ for pid in [int(p) for p in os.listdir("/proc") if p.isdigit() and int(p) != os.
 
 
 def kill_ray_session(session_dir: str) -> None:
-    """Kill every process that belongs to a local Ray session folder (Linux)."""
+    """Kill the processes left by a local Ray session (Linux; never this process).
+
+    A process belongs to the session if its command line names the session folder, or if
+    it is a ``ray::`` process with a file open in that folder.
+    """
     if sys.platform.startswith("linux") and session_dir:
         subprocess.run([sys.executable, "-c", WATCHDOG.replace("time.sleep(2.0)", ""),
-                        session_dir], input="", text=True, timeout=60, check=False,
-                       capture_output=True)
+                        session_dir, str(os.getpid())], input="", text=True, timeout=60,
+                       check=False, capture_output=True)
 
 
 def _watchdog(session_dir: str) -> subprocess.Popen | None:
     """A process that kills the local Ray session when this driver exits (Linux)."""
-    if not sys.platform.startswith("linux"):
+    if not sys.platform.startswith("linux") or not session_dir:
         return None
-    return subprocess.Popen([sys.executable, "-c", WATCHDOG, session_dir],
+    return subprocess.Popen([sys.executable, "-c", WATCHDOG, session_dir, str(os.getpid())],
                             stdin=subprocess.PIPE, start_new_session=True,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import io
 import os
 import shutil
@@ -484,3 +485,46 @@ def test_cli_refuses_results_of_a_different_study_text(tmp_path, monkeypatch, ca
         assert cli.main(["run", str(path), "--out", str(out), "--backend", "serial", *extra]) == 2
         assert "different study text" in capsys.readouterr().err
     assert mtimes(out) == before
+
+
+def _processes_of(mark: str) -> list[int]:
+    found = []
+    for pid in (p for p in os.listdir("/proc") if p.isdigit()):
+        try:
+            cmd = Path(f"/proc/{pid}/cmdline").read_bytes().decode(errors="replace")
+            fds = [os.readlink(f"/proc/{pid}/fd/{f}") for f in os.listdir(f"/proc/{pid}/fd")]
+        except OSError:
+            continue
+        if mark in cmd or any(mark in f for f in fds):
+            found.append(int(pid))
+    return found
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_a_killed_driver_leaves_no_ray_processes_and_resume_completes(tmp_path):
+    path, out = study_file(tmp_path), tmp_path / "out"
+    proc = driver("run", str(path), "--out", str(out), "--workers", "2", fn="slow")
+    session_dir = None
+    try:
+        def started():
+            nonlocal session_dir
+            with contextlib.suppress(Exception):
+                session_dir = results.load_manifest(out / "tiny")["sessions"][-1].get(
+                    "ray_session_dir")
+            return bool(session_dir) or proc.poll() is not None
+
+        wait_for(started, timeout=300)
+        assert session_dir, proc.stderr.read() if proc.poll() is not None else ""
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    wait_for(lambda: not [p for p in _processes_of(session_dir) if p != os.getpid()],
+             timeout=60)
+    run_study(load_study(path), out, backend="serial", resume=True, run_fn=fake,
+              progress=False)
+    assert_same_runs(results.load(out / "tiny"), serial_reference(tmp_path, path))
+    assert results.load_manifest(out / "tiny")["sessions"][0]["status"] == "died"
