@@ -55,7 +55,8 @@ MAX_RETRIES = 3
 TASK_SECONDS = 4.0
 STEPS_PER_SECOND = 1e6
 TASKS_PER_SLOT = 4
-HEAD_TIMEOUT = 5.0
+HEAD_TIMEOUT = 3.0
+SERIAL_AHEAD = 16
 #: Smallest file-size limit (bytes) under which a local Ray instance is still started.
 RAY_MIN_FSIZE = 256 * 2**20
 
@@ -214,30 +215,26 @@ class _Child:
         self.inbox = Connection(to_parent, writable=False)
         self.outbox.send(self.run_fn)
 
-    def run(self, item: Item, tick: Callable[[], None]) -> Outcome:
-        """Run one spec in the child; Ctrl-C (KeyboardInterrupt) is raised here at once."""
-        for attempt in (0, 1):
-            if self.proc is None or self.proc.poll() is not None:
-                self.close()
-                self._start()
-            try:
-                self.outbox.send(item)
-                break
-            except OSError:  # the idle child died: start another one
-                self.close()
-                if attempt:
-                    raise
+    def send(self, item: Item) -> None:
+        """Queue one spec for the child (started if needed); a dead child shows in receive."""
+        if self.proc is None:
+            self._start()
+        with contextlib.suppress(OSError):
+            self.outbox.send(item)
+
+    def receive(self, tick: Callable[[], None]) -> Outcome | str:
+        """The next outcome, or why the child died; Ctrl-C (KeyboardInterrupt) comes at once."""
         while not self.inbox.poll(0.2):
             if self.proc is not None and self.proc.poll() is not None:
                 code = self.proc.returncode
                 self.close()
-                return item[0], None, f"the run's process died (exit code {code})"
+                return f"the run's process died (exit code {code})"
             tick()
         try:
             return self.inbox.recv()
         except (EOFError, OSError):
             self.close()
-            return item[0], None, "the run's process died while sending its result"
+            return "the run's process died while sending its result"
 
     def close(self) -> None:
         """Stop the child (kill it if it is busy)."""
@@ -252,12 +249,29 @@ class _Child:
             self.proc = None
 
 
-def _run_serial(items: list[Item], sink: _Sink, run_fn: RunFn | None) -> None:
-    """Run every spec in a child process, handing each result to the sink as it comes."""
-    child = _Child(run_fn)
+def _run_serial(items: list[Item], sink: _Sink, run_fn: RunFn | None,
+                ahead: int = SERIAL_AHEAD) -> None:
+    """Run every spec in a child process, handing each result to the sink as it comes.
+
+    Up to ``ahead`` specs are queued at the child, so it never waits for the driver. The
+    child answers in order; if it dies, the run it was on fails and the rest are re-sent to
+    a new child.
+    """
+    child, queue, sent = _Child(run_fn), deque(items), deque()
     try:
-        for item in items:
-            sink.take([child.run(item, sink.tick)])
+        while queue or sent:
+            while queue and len(sent) < ahead:
+                sent.append(queue.popleft())
+                child.send(sent[-1])
+            outcome = child.receive(sink.tick)
+            run_id, _ = sent.popleft()
+            if isinstance(outcome, str):
+                sink.take([(run_id, None, outcome)])
+                queue.extendleft(reversed(sent))
+                sent.clear()
+                continue
+            assert outcome[0] == run_id, "the child answers in order"
+            sink.take([outcome])
     finally:
         child.close()
 
@@ -278,13 +292,16 @@ def _split(address: str) -> tuple[str, int] | None:
     return (host.strip("[]"), int(port)) if sep and port.isdigit() and host else None
 
 
-def check_head(address: str, timeout: float = HEAD_TIMEOUT) -> None:
-    """Raise :class:`UserError` within about ``timeout`` s unless a Ray head answers.
+H2_PREFACE = b"PRI * HTTP/2.0\r\n\r\nSM\r\n\r\n" + bytes([0, 0, 0, 4, 0, 0, 0, 0, 0])
 
-    ``HOST:PORT`` must accept a TCP connection, complete a gRPC handshake and answer the
-    GCS's cluster-id call (an authentication error also counts as Ray answering). A
-    ``ray://`` address is checked up to the handshake; ``auto`` is left to Ray. Ctrl-C
-    interrupts every wait.
+
+def check_head(address: str, timeout: float = HEAD_TIMEOUT) -> None:
+    """Raise :class:`UserError` within about ``timeout`` s unless a Ray head may answer.
+
+    ``HOST:PORT`` (and ``ray://HOST:PORT``) must accept a TCP connection and answer an
+    HTTP/2 connection preface with a SETTINGS frame, as the head's gRPC server does; a
+    plain TCP server, a web server or a closed port is refused. ``auto`` is left to Ray.
+    Every wait is short, so Ctrl-C interrupts it.
     """
     where = _split(address)
     if where is None:
@@ -292,45 +309,31 @@ def check_head(address: str, timeout: float = HEAD_TIMEOUT) -> None:
             raise UserError(f"--address {address!r}: expected HOST:PORT (the head's GCS "
                             "address printed by `ray start --head`), ray://HOST:PORT or auto")
         return
-    hint = "start one with `ray start --head` (see docs/cluster.md)"
+    hint = "give the address printed by `ray start --head` (see docs/cluster.md)"
+    deadline = time.monotonic() + timeout
     try:
-        socket.create_connection(where, timeout=timeout).close()
+        sock = socket.create_connection(where, timeout=timeout)
     except OSError as exc:
         raise UserError(f"cannot reach a Ray head at {address}: {exc}; {hint}") from None
-    import grpc
-
-    channel = grpc.insecure_channel(f"{where[0]}:{where[1]}")
-    try:
-        ready = grpc.channel_ready_future(channel)
-        deadline = time.monotonic() + timeout
-        while not ready.done():
-            if time.monotonic() > deadline:
-                ready.cancel()
-                raise UserError(f"{address} accepts connections but is not a Ray head (no "
-                                f"gRPC handshake within {timeout:g} s); {hint}")
-            time.sleep(0.05)
-        if not address.startswith("ray://"):
-            _ask_gcs(channel, address, timeout, hint)
-    finally:
-        channel.close()
-
-
-def _ask_gcs(channel: Any, address: str, timeout: float, hint: str) -> None:
-    import grpc
-
-    try:
-        from ray.core.generated import gcs_service_pb2, gcs_service_pb2_grpc
-    except ImportError:  # another Ray layout: the handshake is all we check
-        return
-    stub = gcs_service_pb2_grpc.NodeInfoGcsServiceStub(channel)
-    call = stub.GetClusterId.future(gcs_service_pb2.GetClusterIdRequest(), timeout=timeout)
-    while not call.done():
-        time.sleep(0.05)
-    code = call.code()
-    if code in (grpc.StatusCode.OK, grpc.StatusCode.UNAUTHENTICATED):
-        return
-    raise UserError(f"{address} speaks gRPC but is not a Ray head (cluster-id call: "
-                    f"{code.name}); {hint}")
+    with sock:
+        header = b""
+        try:
+            sock.sendall(H2_PREFACE)
+            while len(header) < 9 and time.monotonic() < deadline:
+                sock.settimeout(max(0.01, min(0.2, deadline - time.monotonic())))
+                try:
+                    chunk = sock.recv(9 - len(header))
+                except TimeoutError:
+                    continue
+                if not chunk:
+                    break
+                header += chunk
+        except OSError:
+            pass
+    if len(header) < 9 or header[3] != 4 or header[5:9] != b"\0\0\0\0":
+        what = "no answer" if not header else f"answered {header[:9]!r}"
+        raise UserError(f"{address} accepts connections but is not a Ray head ({what} to a "
+                        f"gRPC handshake within {timeout:g} s); {hint}")
 
 
 def _fsize_limit() -> int | None:
@@ -351,6 +354,8 @@ def _start_local(workers: int | None) -> dict[str, Any]:
                            f"instance needs files of at least {RAY_MIN_FSIZE >> 20} MiB (its "
                            "object store); raise the limit or use --backend serial")
         options["object_store_memory"] = min(limit // 2, 2 * 2**30)
+    # a loaded machine can need more than Ray's default 30 s to register the local node
+    os.environ.setdefault("RAY_raylet_start_wait_time_s", "120")
     try:
         ray.init(**options)
     except KeyboardInterrupt:

@@ -152,22 +152,33 @@ def check_arrays(arrays: Mapping[str, Any]) -> None:
 
 def spec_columns(spec: RunSpec) -> dict[str, Any]:
     """The identity and main parameters of a run (:data:`SPEC_COLUMNS`)."""
-    spec = resolve(spec)
-    columns = {c: getattr(spec, c, None) for c in SPEC_COLUMNS}
-    columns.update(run_id=spec.run_id, seed=spec.run_seed, trainer=spec.trainer.preset)
-    return columns
+    return _spec_values(resolve(spec))
+
+
+def _spec_values(spec: RunSpec, run_id: str | None = None) -> dict[str, Any]:
+    columns = {c: getattr(spec, c, None) for c in SPEC_COLUMNS if c != "run_id"}
+    columns.update(run_id=run_id or spec.run_id, seed=spec.run_seed, trainer=spec.trainer.preset)
+    return {c: columns[c] for c in SPEC_COLUMNS}
 
 
 def param_columns(spec: RunSpec) -> dict[str, Any]:
     """Every other resolved parameter, flattened as ``<table>_<field>``."""
-    spec = resolve(spec)
+    return _param_values(resolve(spec))
+
+
+@functools.cache
+def _fields(cls: type) -> tuple[str, ...]:
+    return tuple(f.name for f in dataclasses.fields(cls))
+
+
+def _param_values(spec: RunSpec) -> dict[str, Any]:
     out: dict[str, Any] = {"study_seed": spec.seed, "n_episodes": spec.episodes}
-    for f in dataclasses.fields(spec):
-        if f.name in NESTED:
-            sub = getattr(spec, f.name)
-            out |= {f"{f.name}_{g.name}": getattr(sub, g.name) for g in dataclasses.fields(sub)}
-        elif f.name not in SPEC_COLUMNS and f.name not in ("episodes",):
-            out[f.name] = getattr(spec, f.name)
+    for name in _fields(type(spec)):
+        if name in NESTED:
+            sub = getattr(spec, name)
+            out |= {f"{name}_{g}": getattr(sub, g) for g in _fields(type(sub))}
+        elif name not in SPEC_COLUMNS and name != "episodes":
+            out[name] = getattr(spec, name)
     out.pop("trainer_preset", None)
     return out
 
@@ -183,25 +194,17 @@ def run_frame(spec: RunSpec, arrays: Mapping[str, Any]) -> pd.DataFrame:
     return pd.DataFrame(columns)
 
 
-def params_table(specs: Iterable[RunSpec], run_ids: Iterable[str] | None = None) -> pa.Table:
-    """One row per run: :func:`spec_columns` then :func:`param_columns` (types inferred once)."""
+def params_table(specs: Iterable[RunSpec], run_ids: Iterable[str]) -> pa.Table:
+    """One row per run: spec then parameter columns, types inferred once over all runs.
+
+    ``specs`` must be resolved (a :class:`~tamerbench.study.Study`'s are), ``run_ids`` theirs.
+    """
     rows: dict[str, list[Any]] = {}
-    ids = iter(run_ids) if run_ids is not None else None
-    for spec in specs:
-        spec = resolve(spec)
-        row = spec_columns(spec) if ids is None else _spec_columns_fast(spec, next(ids))
-        row |= param_columns(spec)
-        for k, v in row.items():
+    for spec, run_id in zip(specs, run_ids, strict=True):
+        for k, v in (_spec_values(spec, run_id) | _param_values(spec)).items():
             rows.setdefault(k, []).append(v)
-    frame = pd.DataFrame(rows)
-    table = pa.Table.from_pandas(frame, preserve_index=False)
+    table = pa.Table.from_pandas(pd.DataFrame(rows), preserve_index=False)
     return _stamp(table.replace_schema_metadata({}), {})
-
-
-def _spec_columns_fast(spec: RunSpec, run_id: str) -> dict[str, Any]:
-    columns = {c: getattr(spec, c, None) for c in SPEC_COLUMNS}
-    columns.update(run_id=run_id, seed=spec.run_seed, trainer=spec.trainer.preset)
-    return columns
 
 
 # --- checksums and metadata --------------------------------------------------------------------

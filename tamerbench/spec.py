@@ -283,9 +283,9 @@ class RunSpec:
     trainer: TrainerParams = field(default_factory=TrainerParams)
     eligibility: EligibilityParams = field(default_factory=EligibilityParams)
 
-    @property
+    @functools.cached_property
     def run_id(self) -> str:
-        """Stable 16-hex-digit hash of the fully resolved spec.
+        """Stable 16-hex-digit hash of the fully resolved spec (computed once per object).
 
         A fixed Ĥ enters by the SHA-256 of its file's content, not by its path, so the
         same study gives the same run ids in any checkout or on any cluster node.

@@ -411,7 +411,7 @@ def test_a_killed_worker_is_retried_and_every_run_is_written_once(tmp_path, monk
         pids = (markers / f"{run_id}.calls").read_text().split()
         assert len(pids) == 2 and pids[0] != pids[1]  # the first worker died
     assert_same_runs(results.load(root), serial_reference(tmp_path, path))
-    assert sorted(p.stem for p in results.run_files(root)) == sorted(s.run_id for s in study.specs)
+    assert results.inspect(root).done == {s.run_id for s in study.specs}
 
 
 @pytest.mark.slow
@@ -445,9 +445,7 @@ def test_sigint_under_ray_exits_130_and_resume_completes(tmp_path, monkeypatch):
     proc = subprocess.Popen([sys.executable, str(DATA / "interrupt_driver.py"), str(path),
                              str(out)], env=env, stderr=subprocess.PIPE, text=True)
     try:
-        deadline = time.monotonic() + 60
-        while not results.run_files(out / "tiny") and time.monotonic() < deadline:
-            time.sleep(0.1)
+        wait_for(lambda: results.run_files(out / "tiny") or proc.poll() is not None, 300)
         proc.send_signal(signal.SIGINT)
         _, err = proc.communicate(timeout=60)
     finally:
@@ -455,7 +453,7 @@ def test_sigint_under_ray_exits_130_and_resume_completes(tmp_path, monkeypatch):
             proc.kill()
     assert proc.returncode == 130, err
     root = out / "tiny"
-    done = len(results.run_files(root))
+    done = len(results.inspect(root).done)
     assert 0 < done < 16 and list(root.rglob("*.tmp")) == []
     assert results.load_manifest(root)["status"] == "interrupted"
     run_study(load_study(path), out, backend="serial", resume=True, run_fn=fake, progress=False)
@@ -528,3 +526,41 @@ def test_a_killed_driver_leaves_no_ray_processes_and_resume_completes(tmp_path):
               progress=False)
     assert_same_runs(results.load(out / "tiny"), serial_reference(tmp_path, path))
     assert results.load_manifest(out / "tiny")["sessions"][0]["status"] == "died"
+
+
+@pytest.mark.parametrize("reply", [b"", b"HTTP/1.1 400 Bad Request\r\n\r\n"])
+def test_an_address_that_is_not_a_ray_head_exits_2_at_once(tmp_path, reply):
+    """A plain TCP server (silent, or answering like a web server) is refused within 10 s."""
+    import socket
+    import threading
+
+    server = socket.create_server(("127.0.0.1", 0))
+    held, stop = [], threading.Event()
+
+    def serve():
+        server.settimeout(0.2)
+        while not stop.is_set():
+            try:
+                conn, _ = server.accept()
+            except OSError:
+                continue
+            if reply:
+                conn.sendall(reply)
+            held.append(conn)
+
+    thread = threading.Thread(target=serve, daemon=True)
+    thread.start()
+    try:
+        address = f"127.0.0.1:{server.getsockname()[1]}"
+        proc = driver("run", str(study_file(tmp_path)), "--out", str(tmp_path / "out"),
+                      "--address", address)
+        code, err = finish(proc, timeout=10)
+    finally:
+        stop.set()
+        thread.join()
+        for conn in held:
+            conn.close()
+        server.close()
+    assert code == 2, err
+    assert len(err.strip().splitlines()) == 1 and "not a Ray head" in err and address in err
+    assert not (tmp_path / "out").exists()

@@ -17,6 +17,6 @@ from tamerbench.study import load_study  # noqa: E402
 ray.cloudpickle.register_pickle_by_value(fake_run)
 
 try:
-    run_study(load_study(sys.argv[1]), sys.argv[2], workers=2, run_fn=fake_run.SlowRun(0.5))
+    run_study(load_study(sys.argv[1]), sys.argv[2], workers=2, run_fn=fake_run.SlowRun(2.0))
 except KeyboardInterrupt:
     sys.exit(130)
