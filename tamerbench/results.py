@@ -210,18 +210,29 @@ def params_table(specs: Iterable[RunSpec], run_ids: Iterable[str]) -> pa.Table:
 # --- checksums and metadata --------------------------------------------------------------------
 
 def checksum(table: pa.Table) -> str:
-    """``sha256:<hex>`` of a table's column names and values (independent of the file)."""
+    """``sha256:<hex>`` of a table's column names and values (independent of the file).
+
+    Per column: its name and length, which values are null, then the values: text as its
+    dictionary of distinct strings and the codes into it, numbers and booleans as bytes.
+    """
     h = hashlib.sha256()
     for name in table.column_names:
-        col = table.column(name)
-        arr = col.to_numpy() if col.null_count == 0 and not _is_text(col.type) else \
-            np.asarray(col.to_pylist(), dtype=object)
-        h.update(f"{name}\0{len(arr)}\0".encode())
-        if arr.dtype == object:
-            h.update("\x1f".join("\x00" if v is None else repr(v) for v in arr).encode())
-        else:
-            h.update(arr.dtype.str.encode())
-            h.update(np.ascontiguousarray(arr).tobytes())
+        col = table.column(name).combine_chunks()
+        h.update(f"{name}\0{len(col)}\0{col.null_count}\0".encode())
+        if pa.types.is_null(col.type):
+            continue
+        if col.null_count:
+            h.update(np.asarray(col.is_null().to_numpy(zero_copy_only=False)).tobytes())
+        if _is_text(col.type):
+            enc = pc.dictionary_encode(col.cast(pa.string()) if
+                                       pa.types.is_dictionary(col.type) else col)
+            h.update("\x1f".join(enc.dictionary.to_pylist()).encode())
+            col = pc.fill_null(enc.indices, -1)
+        elif col.null_count:
+            col = pc.fill_null(col, False if pa.types.is_boolean(col.type) else 0)
+        arr = np.asarray(col.to_numpy(zero_copy_only=False))
+        h.update(arr.dtype.str.encode())
+        h.update(np.ascontiguousarray(arr).tobytes())
     return "sha256:" + h.hexdigest()
 
 
@@ -531,7 +542,9 @@ class Inspection:
     @property
     def done(self) -> set[str]:
         """Run ids held by verified files."""
-        return {r for u in self.units for r in u.runs}
+        return set(self._done)
+
+    _done: set[str] = field(default_factory=set)
 
 
 def part_files(root: Path) -> list[Path]:
@@ -590,12 +603,13 @@ def _accept(out: Inspection, result: Unit | Bad, planned: set[str] | None) -> No
         foreign = sorted(set(result.runs) - planned)[0]
         out.bad.append(Bad(result.path, f"holds run {foreign}, which is not a run of this study"))
         return
-    held = out.done & set(result.runs)
+    held = out._done.intersection(result.runs)
     if held:
-        first = next(u.path.name for u in out.units if held & set(u.runs))
+        first = next(u.path.name for u in out.units if held.intersection(u.runs))
         out.bad.append(Bad(result.path, f"duplicate: run {sorted(held)[0]} is already in {first}"))
         return
     out.units.append(result)
+    out._done.update(result.runs)
 
 
 def set_aside(root: Path, bad: Iterable[Bad]) -> list[dict[str, str]]:

@@ -319,10 +319,15 @@ def test_set_aside_moves_never_deletes(study, tmp_path):
 # --- the old layout ----------------------------------------------------------------------------
 
 def test_format_1_results_still_load_as_the_same_frame(study, tmp_path):
-    old = results.load(write_format_1(study, tmp_path / "old"))
+    root = write_format_1(study, tmp_path / "old")
+    old = results.load(root)
     new = results.load(fill(study, tmp_path / "new", per_part=3).root)
     pd.testing.assert_frame_equal(old, new)
     pd.testing.assert_frame_equal(new, expected_frame(study), check_dtype=False)
+    # the frame the previous version's load gave (each file to pandas, concatenated)
+    before = pd.concat([pq.read_table(root / "runs" / f"{s.run_id}.parquet").to_pandas()
+                        for s in study.specs], ignore_index=True)
+    pd.testing.assert_frame_equal(new, before)
 
 
 def test_format_1_swapped_and_short_files_are_detected(study, tmp_path):
