@@ -585,6 +585,12 @@ def run_study(study: Study, out_root: str | Path = "results", backend: str = "ra
 
 
 def _nothing_to_do(store: results.Store, noted: dict[str, Any], progress: bool) -> None:
+    try:
+        moved = store.ensure_params()
+    except OSError as exc:
+        raise RunError(f"cannot write results: {results.io_reason(exc)}") from None
+    if moved:
+        noted = {**noted, "set_aside": noted.get("set_aside", []) + moved}
     if noted or store.manifest.get("status") != "complete":
         store.manifest.update(status="complete", runs_done=len(store.done))
         store.manifest.setdefault("checks", []).append({"at": results._now(), **noted})

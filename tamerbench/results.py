@@ -656,6 +656,7 @@ class Store:
     lock: Lock | None = None
     done: set[str] = field(default_factory=set)
     _buffer: list[tuple[str, dict[str, Any]]] = field(default_factory=list)
+    _held: set[str] = field(default_factory=set)
     _rows: int = 0
     _since: float = 0.0
     _seq: int = 0
@@ -703,10 +704,8 @@ class Store:
         remove_stale_temporaries(self.root)
         now, commit = _now(), git_commit()
         m = self.manifest or _new_manifest(self.study, self.run_ids, now)
-        if isinstance(verify_params(self.root, self.run_ids), str):
-            moved = set_aside(self.root, [Bad(self.root / PARAMS, "unverifiable")]) \
-                if (self.root / PARAMS).exists() else []
-            _write_table(self.root / PARAMS, params_table(self.study.specs, self.run_ids))
+        moved = self.ensure_params()
+        if moved:
             session = {**session, "set_aside": session.get("set_aside", []) + moved}
         entry = dict(started=now, finished=None, status="running", git_commit=commit,
                      package_version=tamerbench.__version__, pid=os.getpid(),
@@ -720,14 +719,24 @@ class Store:
             self.lock.claim(session=len(m["sessions"]))
         _write_json(self.root / MANIFEST, m)
 
+    def ensure_params(self) -> list[dict[str, str]]:
+        """Write params.parquet unless a verified one is there (a bad one is set aside)."""
+        if isinstance(verify_params(self.root, self.run_ids), pa.Table):
+            return []
+        moved = set_aside(self.root, [Bad(self.root / PARAMS, "fails verification")]) \
+            if (self.root / PARAMS).exists() else []
+        _write_table(self.root / PARAMS, params_table(self.study.specs, self.run_ids))
+        return moved
+
     def write_manifest(self) -> None:
         """Rewrite the manifest as it is now (atomically)."""
         _write_json(self.root / MANIFEST, self.manifest)
 
     def add(self, run_id: str, arrays: dict[str, Any]) -> None:
         """Buffer one finished run; a part file is written when the buffer is due."""
-        if run_id in self.done or any(r == run_id for r, _ in self._buffer):
+        if run_id in self.done or run_id in self._held:
             return
+        self._held.add(run_id)
         if not self._buffer:
             self._since = time.monotonic()
         self._buffer.append((run_id, arrays))
@@ -763,7 +772,7 @@ class Store:
         except OSError as exc:
             raise WriteError(exc) from exc
         self.done.update(r for r, _ in self._buffer)
-        self._buffer, self._rows = [], 0
+        self._buffer, self._rows, self._held = [], 0, set()
         return path
 
     def finish(self, status: str, failures: list[dict[str, str]] | None = None) -> None:

@@ -405,3 +405,16 @@ def test_report_refuses_damaged_files_or_warns_with_skip_bad(tmp_path, capsys):
     md = (out / "report.md").read_text()
     top = md.split("## Methods")[0]
     assert "## Warnings: read these first" in top and bad.name in top and "UNFINISHED" in top
+
+
+def test_a_damaged_params_table_is_refused_then_rewritten_from_the_study(study, tmp_path):
+    store = fill(study, tmp_path / "out")
+    (store.root / "params.parquet").write_bytes(b"garbage")
+    with pytest.raises(UserError, match="params.parquet: unreadable.*--resume"):
+        results.load(store.root)
+    again = results.open_store(study, tmp_path / "out", resume=True)
+    again.acquire()
+    assert again.ensure_params()[0]["moved_to"] == "set-aside/params.parquet"
+    again.release()
+    pd.testing.assert_frame_equal(results.load(store.root), expected_frame(study),
+                                  check_dtype=False)
