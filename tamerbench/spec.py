@@ -359,9 +359,9 @@ class RunSpec:
     trainer: TrainerParams = field(default_factory=TrainerParams)
     eligibility: EligibilityParams = field(default_factory=EligibilityParams)
 
-    @property
+    @functools.cached_property
     def run_id(self) -> str:
-        """Stable 16-hex-digit hash of the fully resolved spec.
+        """Stable 16-hex-digit hash of the fully resolved spec (computed once per object).
 
         A fixed Ĥ and a replay log enter by the SHA-256 of their file's content, not by
         their path, so the same study gives the same run ids in any checkout or on any node.
