@@ -35,9 +35,11 @@ def _add_validate(sub: argparse._SubParsersAction) -> None:
 
 def _add_report(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("report", help="write report.md, report.html and figures",
-                       description="Write the statistical report of a study's results.")
-    p.add_argument("results_dir", help="results/<study> folder")
-    p.add_argument("--out", default=None, help="output folder (default: reports/<study>)")
+                       description="Write the statistical report of one or more studies' "
+                                   "results (several folders: one combined report).")
+    p.add_argument("results_dir", nargs="+", help="results/<study> folder(s)")
+    p.add_argument("--out", default=None,
+                   help="output folder (default: reports/<study>; required for several)")
     p.add_argument("--band", choices=("ci", "se"), default="ci",
                    help="learning-curve band: 95%% CI (default) or standard error")
     p.set_defaults(handler="tamerbench.report.render:cli_report")

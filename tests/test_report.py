@@ -1,6 +1,7 @@
 """The rendered report of small synthetic studies with a built-in effect."""
 
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -82,20 +83,22 @@ def test_full_success_power_note_and_provenance(report):
 def test_figures_are_written_and_embedded(report):
     out, md, page = report
     names = sorted(p.name for p in (out / "figures").glob("*.png"))
-    assert names == ["curves_mountain_car.png", "sensitivity_beta_mountain_car.png"]
+    assert names == ["curves_mountain_car.png", "scores_mountain_car.png",
+                     "sensitivity_beta_mountain_car.png"]
     for name in names:
         data = (out / "figures" / name).read_bytes()
         assert data.startswith(PNG) and len(data) > 1000
         assert f"(figures/{name})" in md
-    assert page.count('src="data:image/png;base64,') == 2
-    assert page.count("<img ") == 2
+    assert page.count('src="data:image/png;base64,') == 3
+    assert page.count("<img ") == 3
     assert not list(out.rglob("*.tmp"))
 
 
 def test_no_beta_plot_without_a_beta_sweep_and_no_full_success_without_tamer(tmp_path):
     build_report(synth(betas=(1.0,), techniques=("sarsa",)), MANIFEST, tmp_path)
     md = (tmp_path / "report.md").read_text()
-    assert [p.name for p in (tmp_path / "figures").glob("*.png")] == ["curves_mountain_car.png"]
+    assert sorted(p.name for p in (tmp_path / "figures").glob("*.png")) == [
+        "curves_mountain_car.png", "scores_mountain_car.png"]
     assert "Sensitivity" not in md and "### Full success" not in md
     assert "conditions vs baseline 'sarsa'" in md and "vs baseline 'tamer'" not in md
 
@@ -106,10 +109,11 @@ def test_two_tasks_se_band_and_trainer_robustness(tmp_path):
     md = (tmp_path / "report.md").read_text()
     names = {p.name for p in (tmp_path / "figures").glob("*.png")}
     assert names == {"curves_mountain_car.png", "curves_cart_pole.png",
+                     "scores_mountain_car.png", "scores_cart_pole.png",
                      "robust_trainer_mistake_prob_mountain_car.png",
                      "robust_trainer_mistake_prob_cart_pole.png"}
     assert "## Task: cart_pole" in md and "end-run reward (last 5 episodes) (95% CI)" in md
-    assert "band: ±1 SE" not in md and "with ±1 SE band" in md
+    assert "band ±1 SE" in md and "band 95% CI" not in md
 
 
 def _write_results(root: Path, frame: pd.DataFrame) -> Path:
@@ -147,7 +151,7 @@ def test_mixed_modes_give_one_curve_figure_per_mode_and_a_cs_plot(tmp_path):
     build_report(pd.concat([seq, sim]), MANIFEST, tmp_path)
     names = {p.name for p in (tmp_path / "figures").glob("*.png")}
     assert names == {"curves_mountain_car_sequential.png", "curves_mountain_car_simultaneous.png",
-                     "sensitivity_cs_mountain_car.png"}
+                     "scores_mountain_car.png", "sensitivity_cs_mountain_car.png"}
 
 
 def _sim_frame():
@@ -176,3 +180,157 @@ def test_prior_learning_windows_are_hand_computable():
     assert row["mean_start"] == pytest.approx(3.5)
     assert row["mean_later"] == pytest.approx(15.5)
     assert row["diff"] == pytest.approx(12.0)
+
+
+# --- reduced copies of the shipped studies, run for real and loaded from their files ------
+
+STUDIES = Path(__file__).resolve().parents[1] / "studies"
+
+
+def _run_reduced(root: Path, name: str, subs: dict[str, str], extra: str = "") -> Path:
+    """Run a reduced copy of ``studies/<name>.toml`` (serial backend) under ``root``."""
+    from tamerbench.execute import run_study
+    from tamerbench.study import load_study
+
+    text = (STUDIES / f"{name}.toml").read_text()
+    for pattern, repl in subs.items():
+        text = re.sub(pattern, repl, text, flags=re.M)
+    path = root / f"{name}.toml"
+    path.write_text(text + extra)
+    return run_study(load_study(path), root / "results", backend="serial", progress=False)
+
+
+@pytest.fixture(scope="module")
+def robustness(tmp_path_factory):
+    root = tmp_path_factory.mktemp("robust")
+    subs = {r"^runs = \d+": "runs = 2", r"^episodes = \d+": "episodes = 6",
+            r"^train_episodes = \d+": "train_episodes = 2"}
+    src = _run_reduced(root, "robustness-mistakes", subs)
+    return src, root / "report"
+
+
+@pytest.mark.slow
+def test_robustness_figure_is_drawn_for_the_shipped_robustness_study(robustness):
+    from tamerbench.report import claims
+    from tamerbench.report.render import context, load_results
+
+    src, out = robustness
+    assert cli.main(["report", str(src), "--out", str(out)]) == 0
+    assert (out / "figures" / "robust_trainer_mistake_mountain_car.png").is_file()
+    episodes, manifests = load_results([src])
+    runs = context(episodes, manifests[0]).runs
+    assert runs["trainer_mistake"].dtype == float  # numeric whatever the store's dtype
+    assert claims.robustness_axes(runs) == ["trainer_mistake"]
+    sarsa = runs[runs["technique"] == "sarsa"]
+    assert sarsa["trainer_mistake"].isna().all() and len(sarsa) == 2
+
+
+SIM_EXTRA = """
+[[conditions]]
+technique = "action_biasing"
+cs = 50.0
+train_start = 1
+train_episodes = 16
+
+[[conditions]]
+technique = "action_biasing"
+cs = 50.0
+train_start = 21
+train_episodes = 12
+"""
+
+
+@pytest.fixture(scope="module")
+def simultaneous(tmp_path_factory):
+    """paper-sim-mc with 2 runs of 34 episodes and action biasing also at c_s = 50."""
+    root = tmp_path_factory.mktemp("sim")
+    src = _run_reduced(root, "paper-sim-mc", {r"^runs = \d+": "runs = 2",
+                                              r"^episodes = \d+": "episodes = 34"}, SIM_EXTRA)
+    out = root / "report"
+    assert cli.main(["report", str(src), "--out", str(out)]) == 0
+    return src, out
+
+
+@pytest.mark.slow
+def test_prior_learning_pairs_only_conditions_equal_but_for_the_window(simultaneous):
+    from tamerbench.report import claims
+    from tamerbench.report.render import context, load_results
+
+    src, out = simultaneous
+    episodes, manifests = load_results([src])
+    runs = context(episodes, manifests[0]).runs
+    cs = runs.drop_duplicates("condition").set_index("condition")["cs"]
+    pairs = claims.prior_pairs(runs)
+    assert len(pairs) == 3  # AB at c_s 100, AB at c_s 50, CS at c_s 2; never across c_s
+    assert all(cs[a] == cs[b] for a, b in pairs)
+    table = claims.prior_learning(episodes, runs)
+    assert sorted(table["window"]) == [14, 14, 14]  # m - n = 34 - 20
+    md = (out / "report.md").read_text()
+    assert md.count("| action_biasing | typical |") == 2
+    assert (out / "figures" / "prior_mountain_car.png").is_file()
+
+
+@pytest.mark.slow
+def test_trainer_diagnostics_match_the_run_files(simultaneous):
+    import pyarrow.parquet as pq
+
+    from tamerbench.report import stats
+
+    src, out = simultaneous
+    frames = [pq.read_table(p).to_pandas() for p in sorted((src / "runs").glob("*.parquet"))]
+    cond = "control_sharing cs=2.0 train_start=21 train_episodes=12"
+    mine = [f for f in frames if f["condition"].iloc[0] == cond]
+    assert len(mine) == 2
+    per_run = [f.loc[f["training"], "presses"].sum() / f["training"].sum() for f in mine]
+    table = stats.trainer_diagnostics(pd.concat(frames)).set_index("condition")
+    assert table.loc[cond, "recorded training episodes"] == 12
+    cell = table.loc[cond, "presses / training episode"]
+    assert cell.startswith(f"{np.mean(per_run):.3g}")
+    agree = [f.sort_values("episode")["oracle_agreement"].iloc[-1] for f in mine]
+    assert table.loc[cond, "oracle agreement at the end"].startswith(f"{np.mean(agree):.3g}")
+    md = (out / "report.md").read_text()
+    assert "### Trainer diagnostics" in md and f"| {cond} | simultaneous | 2 |" in md
+
+
+def _ids_and_links(page: str) -> tuple[set[str], list[str]]:
+    return set(re.findall(r'id="([^"]+)"', page)), re.findall(r'href="#([^"]+)"', page)
+
+
+def test_html_page_has_contents_viewport_links_and_collapsible_parts(report):
+    out, md, page = report
+    assert '<meta name="viewport" content="width=device-width, initial-scale=1">' in page
+    ids, links = _ids_and_links(page)
+    assert links and set(links) <= ids and len(links) == len(set(links))
+    for name in re.findall(r'<a href="figures/([^"]+)"><img ', page):
+        assert (out / "figures" / name).is_file()
+    assert page.count("<a href=\"figures/") == page.count("<img ") == 3
+    assert "<details><summary>the study file of synth (show)</summary><pre>" in page
+    assert page.count('<div class="scroll"><table') == page.count("<table")
+    toc = md.split("Contents:")[1].split("## Methods")[0]
+    assert "- [Methods](#methods)" in toc
+    assert "  - [Per-condition results](#per-condition-results)" in toc
+
+
+def test_long_tables_collapse(tmp_path):
+    build_report(synth(betas=tuple(float(b) for b in range(1, 16)), runs=3, episodes=8),
+                 MANIFEST, tmp_path)
+    page = (tmp_path / "report.html").read_text()
+    assert "<details><summary>per-condition results: 17 rows (show)</summary>" in page
+
+
+def test_several_results_folders_make_one_report(tmp_path, monkeypatch):
+    a = _write_results(tmp_path / "a", synth(betas=(1.0,), runs=3, episodes=12))
+    other = synth(betas=(2.0,), runs=3, episodes=12, seed=1).assign(study="synth2")
+    other["run_id"] = "b" + other["run_id"]
+    b = _write_results(tmp_path / "b", other)
+    manifest = json.loads((b / "manifest.json").read_text())
+    (b / "manifest.json").write_text(json.dumps(dict(manifest, study="synth2")))
+    monkeypatch.chdir(tmp_path)
+    assert cli.main(["report", str(a), str(b)]) == 2  # several folders need --out
+    assert cli.main(["report", str(a), str(b), "--out", "combined"]) == 0
+    md = (tmp_path / "combined" / "report.md").read_text()
+    assert md.startswith("# tamerbench report: synth + synth2")
+    assert "## synth, mountain_car" in md and "## synth2, mountain_car" in md
+    assert "| action_biasing b=2 | " in md.split("## synth2, mountain_car")[1]
+    assert "| action_biasing b=2 | " not in md.split("## synth2, mountain_car")[0]
+    assert cli.main(["report", str(a), str(a), "--out", "x"]) == 2

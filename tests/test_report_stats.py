@@ -111,6 +111,17 @@ def test_a12_bootstrap_uses_the_generator():
     assert 0.0 <= ci1[0] <= stats.a12(a, b) <= ci1[1] <= 1.0
 
 
+def test_vectorised_a12_bootstrap_equals_a12_of_each_resample():
+    a, b = np.array([1.0, 2.0, 2.0, 5.0, 7.0]), np.array([2.0, 3.0, 4.0, 4.0])
+    draws = stats.a12_bootstrap(a, b, np.random.default_rng(3), n_resamples=50)
+    rng = np.random.default_rng(3)  # the same index draws: a's block, then b's
+    ia, ib = rng.integers(0, 5, size=(50, 5)), rng.integers(0, 4, size=(50, 4))
+    expected = [stats.a12(a[i], b[j]) for i, j in zip(ia, ib, strict=True)]
+    assert draws == pytest.approx(expected, abs=1e-12)
+    low, high = stats.a12_bootstrap_ci(a, b, np.random.default_rng(3), n_resamples=50)
+    assert (low, high) == pytest.approx(tuple(np.quantile(expected, [0.025, 0.975])))
+
+
 def test_brunner_munzel_identical_groups_and_complete_separation():
     assert stats.brunner_munzel_p(A, A) == pytest.approx(1.0)
     assert np.isnan(stats.brunner_munzel_p(A, [10.0, 11.0, 12.0, 13.0]))

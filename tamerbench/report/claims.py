@@ -165,40 +165,77 @@ def _varies(runs: pd.DataFrame, col: str) -> bool:
     return bool((runs.groupby(["task", "technique"])[col].nunique() > 1).any())
 
 
+WINDOW = ("train_start", "train_episodes")
+IDENTITY = ("condition", "run_id", "seed", "replicate")
+
+
+def parameter_columns(frame: pd.DataFrame) -> list[str]:
+    """Columns of ``frame`` that hold a run's parameters, identity columns excluded.
+
+    The store's spec and parameter columns, e.g. ``beta``, ``cs``, ``trainer_mistake``.
+    """
+    from tamerbench import results
+    from tamerbench.spec import RunSpec
+
+    names = {*results.SPEC_COLUMNS, *results.param_columns(RunSpec())} - set(IDENTITY)
+    return [c for c in frame.columns if c in names]
+
+
 def _window_means(episodes: pd.DataFrame, first: int, last: int) -> np.ndarray:
     """Per-run mean reward over episodes ``first..last`` (1-based, inclusive)."""
     sel = episodes[(episodes["episode"] >= first) & (episodes["episode"] <= last)]
     return sel.groupby("run_id")["reward"].mean().to_numpy(dtype=float)
 
 
-def prior_learning(episodes: pd.DataFrame) -> pd.DataFrame:
+def prior_pairs(runs: pd.DataFrame) -> list[tuple[str, str]]:
+    """(trained from episode 1, trained from a later episode) condition pairs of a run frame.
+
+    Two simultaneous conditions pair when every parameter (:func:`parameter_columns`:
+    study, task, technique, trainer and its parameters, c_s, Ĥ, ...) is equal except the
+    training window (``train_start``, ``train_episodes``), and both have training episodes.
+    """
+    sim = runs[(runs["mode"] == "simultaneous") & (runs["train_episodes"] > 0)]
+    conds = sim.drop_duplicates("condition")
+    keys = [c for c in parameter_columns(conds) if c not in WINDOW]
+    pairs = []
+    for _, grp in conds.groupby(keys, sort=True, dropna=False):
+        early = grp.loc[grp["train_start"] == 1, "condition"]
+        later = grp.loc[grp["train_start"] > 1, "condition"]
+        pairs += [(e, lt) for e in early for lt in later]
+    return pairs
+
+
+def prior_learning(episodes: pd.DataFrame, runs: pd.DataFrame | None = None) -> pd.DataFrame:
     """The paper's §4.3 / Fig. 7 comparison: does MDP-only learning before training help?
 
-    For each simultaneous technique with a condition trained from episode 1 and one
-    trained from a later episode n + 1 (same task, variant, technique and trainer), over
-    runs of m episodes: group "from start" averages episodes 1..m-n, group "after prior
-    learning" episodes n+1..m, so both windows are m - n episodes long and start with
-    training. Welch's test of later minus from-start (episode frame in, one row per pair).
+    For each pair of :func:`prior_pairs` (same parameters except the training window),
+    over runs of m episodes with the later condition trained from episode n + 1: group
+    "from start" averages episodes 1..m-n, group "after prior learning" episodes n+1..m,
+    so both windows are m - n episodes long and start with training. Welch's test of later
+    minus from-start. ``episodes``: the episode frame of one study; ``runs``: its run frame
+    with the parameter columns (computed when omitted). One row per pair.
     """
     sim = episodes[episodes["mode"] == "simultaneous"]
-    keys = ["task", "variant", "technique", "trainer"]
+    if sim.empty:
+        return pd.DataFrame()
+    if runs is None:
+        runs = stats.per_run_metrics(sim, columns=parameter_columns(sim))
+    by_cond = runs.drop_duplicates("condition").set_index("condition")
     rows = []
-    for key, grp in sim.groupby(keys, sort=True):
-        starts = grp.groupby("condition")["train_start"].first()
-        early = starts[starts == 1]
-        for later, n1 in starts[starts > 1].items():
-            for first in early.index:
-                rows.append(_prior_row(key, grp, first, later, int(n1) - 1))
+    for first, later in prior_pairs(runs):
+        n = int(by_cond.loc[later, "train_start"]) - 1
+        rows.append(_prior_row(by_cond.loc[later], sim, first, later, n))
     return pd.DataFrame(rows)
 
 
-def _prior_row(key: tuple, grp: pd.DataFrame, first: str, later: str, n: int) -> dict:
-    m = int(grp["episode"].max())
-    a = _window_means(grp[grp["condition"] == first], 1, m - n)
-    b = _window_means(grp[grp["condition"] == later], n + 1, m)
+def _prior_row(cond: pd.Series, sim: pd.DataFrame, first: str, later: str, n: int) -> dict:
+    a_ep, b_ep = sim[sim["condition"] == first], sim[sim["condition"] == later]
+    m = int(min(a_ep["episode"].max(), b_ep["episode"].max()))
+    a = _window_means(a_ep, 1, m - n)
+    b = _window_means(b_ep, n + 1, m)
     w = stats.welch(b, a)
-    return {**dict(zip(("task", "variant", "technique", "trainer"), key, strict=True)),
+    return {**{k: cond.get(k) for k in ("task", "variant", "technique", "trainer")},
             "from start": first, "after prior learning": later, "window": m - n,
             "n_start": a.size, "n_later": b.size, "mean_start": float(a.mean()),
             "mean_later": float(b.mean()), "diff": w.diff, "ci_low": w.low,
-            "ci_high": w.high, "p": w.p}
+            "ci_high": w.high, "p": w.p, "start_values": a, "later_values": b}

@@ -1,118 +1,332 @@
 """Figures of a report. Drawing only: every input is a summary frame computed by ``stats``.
 
 Figures are plain ``matplotlib.figure.Figure`` objects rendered with the Agg canvas
-(no pyplot state, no display needed); :func:`to_png` turns one into PNG bytes.
+(no pyplot state, no display needed); :func:`to_png` turns one into PNG bytes. A panel
+carries about six lines at most (the caller facets by technique and by Ĥ or trainer),
+baselines have their own line styles, and every interval is drawn with the per-run
+values beside it.
 """
 
 from __future__ import annotations
 
+import functools
 import io
-from collections.abc import Sequence
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
 
+import matplotlib as mpl
 import numpy as np
 import pandas as pd
 import seaborn as sns
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.patches import Patch
 
 from tamerbench.report.stats import METRICS
 
-BASELINE_STYLE = {"sarsa": dict(color="black", ls="--"), "tamer": dict(color="0.5", ls=":")}
-MAX_CONDITIONS_PER_PANEL = 8
+SARSA_STYLE = dict(color="black", ls="--", lw=1.4)
+#: TAMER-only baselines: greys with distinct dash patterns, so two never look alike.
+TAMER_STYLES = (dict(color="0.45", ls=":", lw=1.6), dict(color="0.6", ls="-.", lw=1.4),
+                dict(color="0.3", ls=(0, (1, 3)), lw=1.6),
+                dict(color="0.7", ls=(0, (5, 2)), lw=1.4))
+ZOOM_EPISODES = {"mountain_car": 75, "cart_pole": 30}
+"""Episodes of the early-episode panel, as in the paper's Fig. 1 (75) and Fig. 2 (30)."""
+FONT = {"font.size": 8.5, "axes.titlesize": 9, "axes.labelsize": 8.5, "legend.fontsize": 7.5,
+        "xtick.labelsize": 7.5, "ytick.labelsize": 7.5}
 
 
-def _figure(ncols: int, width: float = 6.0, height: float = 4.0) -> tuple[Figure, list[Axes]]:
-    fig = Figure(figsize=(width * ncols, height), layout="constrained")
+@dataclass(frozen=True)
+class Panel:
+    """One panel: a title and the conditions drawn in it, in legend order."""
+
+    title: str
+    conditions: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class Curves:
+    """Everything a learning-curve figure draws.
+
+    Attributes:
+        summary: ``stats.curve_summary`` rows (condition, episode, mean, low, high).
+        panels: The panels, each with its conditions.
+        styles: condition -> line style (``color``, ``ls``, ``lw``).
+        windows: condition -> (first, last) training episode (simultaneous mode).
+        zoom: Episodes of the early-episode panel (0: none).
+        band_label: What the band is ("95% CI", "±1 SE").
+    """
+
+    summary: pd.DataFrame
+    panels: Sequence[Panel]
+    styles: Mapping[str, Mapping[str, object]]
+    windows: Mapping[str, tuple[int, int]] = field(default_factory=dict)
+    zoom: int = 0
+    band_label: str = "95% CI"
+
+
+def _figure(width: float, height: float) -> Figure:
+    fig = Figure(figsize=(width, height), layout="constrained")
     FigureCanvasAgg(fig)
-    with sns.axes_style("whitegrid"):
-        axes = [fig.add_subplot(1, ncols, i + 1) for i in range(ncols)]
-    return fig, axes
-
-
-def _palette(names: Sequence[str]) -> dict[str, tuple[float, float, float]]:
-    colors = sns.color_palette("colorblind" if len(names) <= 10 else "husl", len(names))
-    return dict(zip(names, colors, strict=True))
-
-
-def _style(technique: str, color: tuple[float, float, float]) -> dict[str, object]:
-    return dict(BASELINE_STYLE.get(technique, dict(color=color, ls="-")))
-
-
-def _panels(summary: pd.DataFrame) -> list[tuple[str, list[str]]]:
-    """(panel title, conditions): one panel, or one per technique with baselines in each."""
-    conds = summary[["technique", "condition"]].drop_duplicates()
-    base = list(conds.loc[conds["technique"].isin(BASELINE_STYLE), "condition"])
-    techs = [t for t in conds["technique"].unique() if t not in BASELINE_STYLE]
-    if len(conds) <= MAX_CONDITIONS_PER_PANEL or len(techs) < 2:
-        return [("", list(conds["condition"]))]
-    return [(t, list(conds.loc[conds["technique"] == t, "condition"]) + base) for t in techs]
-
-
-def learning_curves(summary: pd.DataFrame, title: str, band_label: str) -> Figure:
-    """Mean reward per episode, one line per condition, with its band (``low``..``high``).
-
-    ``summary``: rows of ``stats.curve_summary`` for one task and mode.
-    """
-    panels = _panels(summary)
-    fig, axes = _figure(len(panels))
-    colors = _palette(list(summary["condition"].unique()))
-    for ax, (name, conds) in zip(axes, panels, strict=True):
-        for cond in conds:
-            c = summary[summary["condition"] == cond]
-            style = _style(c["technique"].iloc[0], colors[cond])
-            ax.plot(c["episode"], c["mean"], lw=1.2, label=cond, **style)
-            ax.fill_between(c["episode"], c["low"], c["high"], color=style["color"], alpha=0.2,
-                            lw=0)
-        ax.set(title=name, xlabel="episode", ylabel=f"reward (mean, band: {band_label})")
-        ax.legend(fontsize="small", loc="best")
-    fig.suptitle(title)
     return fig
 
 
-def sensitivity(summary: pd.DataFrame, param: str, title: str) -> Figure:
-    """Each metric against ``param``: one line per series (technique) with 95% CI bars.
+def _axes(fig: Figure, nrows: int, ncols: int, **grid: object) -> np.ndarray:
+    return np.asarray(fig.subplots(nrows, ncols, squeeze=False, **grid))
 
-    ``summary``: ``stats.summarize(runs, by=["series", "technique", param])`` for one
-    task, where ``series`` labels a line (the technique, or technique and mode).
-    Series with a single value of ``param`` (e.g. baselines) are drawn as horizontal
-    lines with their CI band.
+
+def _styled(draw: Callable[..., Figure]) -> Callable[..., Figure]:
+    """Draw inside the report's style: white grid, small fonts (read when text is made)."""
+    @functools.wraps(draw)
+    def wrapper(*args: object, **kwargs: object) -> Figure:
+        with sns.axes_style("whitegrid"), mpl.rc_context(FONT):
+            return draw(*args, **kwargs)
+    return wrapper
+
+
+def line_styles(conditions: pd.DataFrame,
+                baselines: Sequence[str] = ("sarsa", "tamer")) -> dict[str, dict[str, object]]:
+    """Condition -> style for one panel's conditions (columns ``condition``, ``technique``).
+
+    SARSA-only is black dashed, TAMER-only baselines get distinct grey dash patterns, the
+    others solid lines in distinct colour-blind-safe colours, in the given order. Only the
+    techniques in ``baselines`` are styled as baselines.
     """
-    fig, axes = _figure(len(METRICS), width=5.0)
-    colors = _palette(list(summary["series"].unique()))
-    swept = summary.groupby("series")[param].transform("nunique") > 1
-    for ax, (metric, label) in zip(axes, METRICS.items(), strict=True):
-        for name, s in summary[summary["metric"] == metric].groupby("series", sort=False):
-            _sensitivity_line(ax, s.sort_values(param), param, str(name), colors[name])
-        ax.set(xlabel=param, ylabel=f"{label} (mean, 95% CI)", title=label)
-        _log_if_wide(ax, summary.loc[swept, param])
-        ax.legend(fontsize="small", loc="best")
-    fig.suptitle(title)
+    out: dict[str, dict[str, object]] = {}
+    base = [b for b in ("sarsa", "tamer") if b in baselines]
+    others = conditions[~conditions["technique"].isin(base)]["condition"]
+    colors = sns.color_palette("colorblind" if len(others) <= 8 else "viridis", len(others))
+    colors = dict(zip(others, colors, strict=True))
+    n_tamer = 0
+    for cond, tech in zip(conditions["condition"], conditions["technique"], strict=True):
+        if tech == "sarsa" and "sarsa" in base:
+            out[cond] = dict(SARSA_STYLE)
+        elif tech == "tamer" and "tamer" in base:
+            out[cond] = dict(TAMER_STYLES[n_tamer % len(TAMER_STYLES)])
+            n_tamer += 1
+        else:
+            out[cond] = dict(color=colors[cond], ls="-", lw=1.3)
+    return out
+
+
+@_styled
+def learning_curves(curves: Curves, title: str) -> Figure:
+    """Mean reward per episode, one line per condition with its band, per panel.
+
+    Each panel has a full-run axis whose y range starts after the first ``zoom`` episodes
+    (so they do not squash the rest) and, beside it, the first ``zoom`` episodes at full
+    scale. Training windows are shaded in their condition's colour.
+    """
+    n = len(curves.panels)
+    pairs = 2 if n > 1 else 1
+    rows = -(-n // pairs)
+    per = 2 if curves.zoom else 1
+    fig = _figure((6.6 if per == 2 else 5.2) * pairs, 2.9 * rows + 0.4)
+    axes = _axes(fig, rows, per * pairs, width_ratios=([2, 1] if per == 2 else [1]) * pairs)
+    for i, panel in enumerate(curves.panels):
+        r, c = divmod(i, pairs)
+        _curve_panel(axes[r, per * c], curves, panel, zoom_out=per == 2)
+        if per == 2:
+            _curve_panel(axes[r, per * c + 1], curves, panel, last=curves.zoom)
+    for ax in axes.ravel()[per * n:]:
+        ax.set_visible(False)
+    fig.suptitle(title, fontsize=10)
     return fig
 
 
-def _sensitivity_line(ax: Axes, s: pd.DataFrame, param: str, name: str,
-                      color: tuple[float, float, float]) -> None:
-    style = _style(s["technique"].iloc[0], color)
-    if s[param].nunique() > 1:
-        err = np.vstack([s["mean"] - s["low"], s["high"] - s["mean"]])
-        ax.errorbar(s[param], s["mean"], yerr=err, marker="o", capsize=3, label=name, **style)
+def _curve_panel(ax: Axes, curves: Curves, panel: Panel, zoom_out: bool = False,
+                 last: int | None = None) -> None:
+    s = curves.summary[curves.summary["condition"].isin(panel.conditions)]
+    if last is not None:
+        s = s[s["episode"] <= last]
+    for cond in panel.conditions:
+        c = s[s["condition"] == cond]
+        style = curves.styles[cond]
+        label = cond[len(panel.title) + 1:] if panel.title and \
+            cond.startswith(panel.title + " ") else cond
+        ax.plot(c["episode"], c["mean"], label=label, **style)
+        ax.fill_between(c["episode"], c["low"], c["high"], color=style["color"], alpha=0.15,
+                        lw=0)
+        if cond in curves.windows:
+            lo, hi = curves.windows[cond]
+            ax.axvspan(lo - 0.5, hi + 0.5, color=style["color"], alpha=0.12, lw=0)
+    if last is not None:
+        ax.set(title=f"first {last} episodes", xlabel="episode", xlim=(1, last))
         return
-    row = s.iloc[0]
-    ax.axhline(row["mean"], lw=1.2, label=name, **style)
-    ax.axhspan(row["low"], row["high"], color=style["color"], alpha=0.12, lw=0)
+    ax.set(title=panel.title, xlabel="episode", ylabel=f"reward (mean, band {curves.band_label})")
+    if zoom_out and curves.zoom:
+        _ylim_after(ax, s, curves.zoom)
+    handles, labels = ax.get_legend_handles_labels()
+    if any(c in curves.windows for c in panel.conditions):
+        handles.append(Patch(color="0.6", alpha=0.3, lw=0))
+        labels.append("shaded: training window")
+    ax.legend(handles, labels, loc="upper left", bbox_to_anchor=(0.0, -0.2), ncol=2,
+              frameon=False)
 
 
-def _log_if_wide(ax: Axes, x: pd.Series) -> None:
-    """Log x axis when the swept values are positive and span a factor 10; ticks at the values."""
-    x = np.unique(x.dropna())
-    if len(x) and x.min() > 0 and x.max() / x.min() >= 10:
+def _ylim_after(ax: Axes, s: pd.DataFrame, first: int) -> None:
+    """Y range of the mean lines after episode ``first`` (with a margin)."""
+    later = s.loc[s["episode"] > first, "mean"]
+    if later.empty:
+        return
+    lo, hi = float(later.min()), float(later.max())
+    pad = max(0.15 * (hi - lo), 1.0)
+    ax.set_ylim(lo - 2 * pad, hi + pad)
+
+
+def _strip(ax: Axes, values: np.ndarray, at: float, offset: float, color: object,
+           vertical: bool, rng: np.random.Generator) -> None:
+    """Per-run values as small dots beside an interval drawn at ``at``."""
+    jitter = at + offset + rng.uniform(-0.12, 0.12, len(values)) * abs(offset) * 2
+    x, y = (jitter, values) if vertical else (values, jitter)
+    ax.scatter(x, y, s=6, color=color, alpha=0.45, lw=0)
+
+
+@_styled
+def scores(summary: pd.DataFrame, values: Mapping[tuple[str, str], np.ndarray],
+           conditions: pd.DataFrame, title: str, bounds: tuple[float, float] | None) -> Figure:
+    """Per-run scores: per metric, one row per condition with its mean, interval and runs.
+
+    ``summary``: ``stats.summarize(runs, by=["condition"])`` with ``low``/``high`` already
+    clipped to ``bounds`` by the caller; ``values``: (condition, metric) -> per-run values;
+    ``conditions``: condition and technique, in display order.
+    """
+    n = len(conditions)
+    fig = _figure(11.0, 0.24 * n + 1.3)
+    axes = _axes(fig, 1, len(METRICS))[0]
+    styles = line_styles(conditions)
+    rng = np.random.default_rng(0)  # jitter of the dots only
+    for ax, (metric, label) in zip(axes, METRICS.items(), strict=True):
+        s = summary[summary["metric"] == metric].set_index("condition")
+        for y, cond in enumerate(conditions["condition"]):
+            st = styles[cond]
+            row = s.loc[cond]
+            ax.plot([row["low"], row["high"]], [y, y], color=st["color"], lw=2.2,
+                    ls="-" if st["ls"] == "-" else (0, (2, 1)))
+            ax.plot(row["mean"], y, "o", color=st["color"], ms=4)
+            _strip(ax, values[(cond, metric)], y, 0.3, st["color"], vertical=False, rng=rng)
+        ax.set_yticks(range(n), labels=list(conditions["condition"]))
+        ax.set_ylim(n - 0.4, -0.6)
+        ax.set(title=label, xlabel=f"{label} (mean and 95% CI; dots: runs)")
+        if bounds is not None:
+            ax.axvline(bounds[1], color="0.8", lw=0.8)
+    for ax in axes[1:]:
+        ax.tick_params(labelleft=False)
+    fig.suptitle(title, fontsize=10)
+    return fig
+
+
+@_styled
+def sensitivity(summary: pd.DataFrame, values: Mapping[tuple, np.ndarray], param: str,
+                facets: Sequence[str], title: str) -> Figure:
+    """Each metric (rows) against ``param`` per facet (columns: Ĥ or trainer), as Fig. 3.
+
+    ``summary``: ``stats.summarize(runs, by=["facet", "series", "technique", param])``;
+    series with one value of ``param`` (the baselines) are horizontal lines with their
+    band. ``values``: (facet, series, param value, metric) -> per-run values, drawn beside
+    each interval. Intervals are 95% CIs.
+    """
+    fig = _figure(max(4.6 * len(facets), 6.0), 6.2)
+    axes = _axes(fig, len(METRICS), len(facets))
+    swept = summary.groupby(["facet", "series"])[param].transform("nunique") > 1
+    xs = np.unique(summary.loc[swept, param].dropna())
+    log = len(xs) > 0 and xs.min() > 0 and xs.max() / xs.min() >= 10
+    series = list(summary.loc[swept, "series"].unique())
+    base = summary[~swept].drop_duplicates(["facet", "series"])
+    rng = np.random.default_rng(0)
+    for j, facet in enumerate(facets):
+        fs = summary[summary["facet"] == facet]
+        styles = line_styles(pd.DataFrame({
+            "condition": [*series, *base.loc[base["facet"] == facet, "series"]],
+            "technique": [*[_tech(fs, x) for x in series],
+                          *base.loc[base["facet"] == facet, "technique"]]}))
+        for i, (metric, label) in enumerate(METRICS.items()):
+            ax = axes[i, j]
+            m = fs[fs["metric"] == metric]
+            for k, name in enumerate(series):
+                _swept_line(ax, m[m["series"] == name].sort_values(param), param, name,
+                            styles[name], values, (facet, metric), k, len(series), log, rng)
+            for name in base.loc[base["facet"] == facet, "series"]:
+                row = m[m["series"] == name].iloc[0]
+                ax.axhline(row["mean"], label=name, **styles[name])
+                ax.axhspan(row["low"], row["high"], color=styles[name]["color"], alpha=0.1, lw=0)
+            ax.set(xlabel=param, ylabel=f"{label}\n(mean, 95% CI; dots: runs)",
+                   title=f"{facet}: {label}" if facet else label)
+            _x_axis(ax, xs, log)
+            if i == 0 and j == len(facets) - 1:
+                ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), frameon=False)
+    fig.suptitle(title, fontsize=10)
+    return fig
+
+
+def _tech(frame: pd.DataFrame, series: str) -> str:
+    t = frame.loc[frame["series"] == series, "technique"]
+    return str(t.iloc[0]) if len(t) else "other"
+
+
+def _swept_line(ax: Axes, s: pd.DataFrame, param: str, name: str, style: Mapping[str, object],
+                values: Mapping[tuple, np.ndarray], key: tuple[str, str], k: int, n: int,
+                log: bool, rng: np.random.Generator) -> None:
+    if s.empty:
+        return
+    dodge = (k - (n - 1) / 2) * 0.035
+    x = s[param].to_numpy(dtype=float)
+    xd = x * 10 ** dodge if log else x + dodge * (np.ptp(x) or 1.0)
+    err = np.vstack([s["mean"] - s["low"], s["high"] - s["mean"]])
+    ax.errorbar(xd, s["mean"], yerr=err, marker="o", ms=3.5, capsize=2, label=name, **style)
+    facet, metric = key
+    for xi, xv in zip(xd, x, strict=True):
+        v = values.get((facet, name, xv, metric))
+        if v is not None:
+            at = np.log10(xi) if log else xi
+            pos = at + (0.04 if log else 0.015 * (np.ptp(x) or 1.0))
+            spread = rng.uniform(-0.5, 0.5, len(v)) * (0.03 if log else 0.01 * (np.ptp(x) or 1))
+            px = 10 ** (pos + spread) if log else pos + spread
+            ax.scatter(px, v, s=4, color=style["color"], alpha=0.3, lw=0)
+
+
+def _x_axis(ax: Axes, xs: np.ndarray, log: bool) -> None:
+    """Ticks at the tested values, labels thinned so that none overlap."""
+    if log:
         ax.set_xscale("log")
-    ax.set_xticks(x, labels=[f"{v:g}" for v in x])
+    if not len(xs):
+        return
+    pos = np.log10(xs) if log else xs
+    span = float(np.ptp(pos)) or 1.0
+    min_gap = span * 0.09  # about a label's width at this figure size
+    labels, last = [], -np.inf
+    for p, v in zip(pos, xs, strict=True):
+        keep = p - last >= min_gap
+        labels.append(f"{v:g}" if keep else "")
+        last = p if keep else last
+    ax.set_xticks(xs, labels=labels)
     ax.minorticks_off()
 
 
-def to_png(fig: Figure, dpi: int = 110) -> bytes:
+@_styled
+def prior_learning(table: pd.DataFrame, title: str) -> Figure:
+    """Paper Fig. 7: mean reward of both groups per pair, ±1 SE bars, runs as dots."""
+    fig = _figure(max(2.2 * len(table), 5.0), 3.6)
+    ax = _axes(fig, 1, 1)[0, 0]
+    rng = np.random.default_rng(0)
+    labels = []
+    for i, row in enumerate(table.itertuples(index=False)):
+        for off, vals, color, name in ((-0.2, row.start_values, "#1f4e9c", "from start"),
+                                       (0.2, row.later_values, "#8fb4e6", "after prior learning")):
+            vals = np.asarray(vals, dtype=float)
+            se = vals.std(ddof=1) / np.sqrt(vals.size) if vals.size > 1 else np.nan
+            ax.bar(i + off, vals.mean(), 0.36, yerr=se, color=color, capsize=3,
+                   label=name if i == 0 else None)
+            _strip(ax, vals, i + off, 0.0, "black", vertical=True, rng=rng)
+        labels.append(f"{row.technique}\n{row.task}")
+    ax.set_xticks(range(len(table)), labels=labels)
+    ax.set(ylabel="mean reward over the equal-length window\n(bars: ±1 SE; dots: runs)")
+    ax.legend(loc="best")
+    fig.suptitle(title, fontsize=10)
+    return fig
+
+
+def to_png(fig: Figure, dpi: int = 100) -> bytes:
     """PNG bytes of ``fig``."""
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=dpi)

@@ -1,8 +1,10 @@
-"""The report of a study: ``report.md``, a self-contained ``report.html`` and ``figures/``.
+"""The report of one or more studies: ``report.md``, a self-contained ``report.html``, ``figures/``.
 
 :func:`build_report` turns the episode frame (one row per episode, DESIGN.md §Contracts)
-and the manifest into the three outputs; :func:`cli_report` is ``tamerbench report``.
+and the manifests into the three outputs; :func:`cli_report` is ``tamerbench report``.
 All numbers come from ``stats`` and ``claims``; this module only formats and writes.
+:func:`render` is a list of section calls on a :class:`Context`; a new section is one
+function ``section(doc, ctx)`` and one line there.
 """
 
 from __future__ import annotations
@@ -26,24 +28,55 @@ from tamerbench.report import claims, figures, stats
 
 DESCRIPTORS = ("mode", "variant", "beta", "cs", "trainer", "train_start", "train_episodes")
 BAND_LABELS = {"ci": "95% CI", "se": "±1 SE"}
-CSS = ("body{font-family:sans-serif;max-width:70em;margin:auto;padding:1em}"
-       "table{border-collapse:collapse;font-size:90%;margin:.5em 0}"
-       "td,th{border:1px solid #ccc;padding:2px 6px;text-align:right}"
-       "img{max-width:100%}pre{background:#f4f4f4;padding:.5em;overflow:auto}")
+MAX_LINES = 6
+"""Lines per learning-curve panel before the figure is faceted by technique and Ĥ/trainer."""
+COLLAPSE_ROWS = 15
+"""Tables longer than this are collapsible (<details>) in the HTML page."""
+CSS = ("body{font-family:sans-serif;max-width:75em;margin:auto;padding:0 1em;line-height:1.4}"
+       "table{border-collapse:collapse;font-size:85%;margin:.5em 0}"
+       "td,th{border:1px solid #ccc;padding:2px 6px;text-align:right;white-space:nowrap}"
+       "th{background:#f0f0f0}.scroll{overflow-x:auto;max-width:100%}"
+       "figure{margin:1em 0}img{max-width:100%;height:auto}figcaption{font-size:90%}"
+       "pre{background:#f4f4f4;padding:.5em;overflow:auto}nav{background:#fafafa;"
+       "border:1px solid #ddd;padding:.3em 1em}summary{cursor:pointer;color:#246}")
+
+
+def anchor(text: str, seen: dict[str, int]) -> str:
+    """The heading's anchor id as GitHub makes it; the HTML page uses the same id.
+
+    Lower case, punctuation dropped, spaces to '-'; repeats get -1, -2, ...
+    """
+    base = re.sub(r"[^\w\- ]", "", text.lower()).replace(" ", "-")
+    n = seen.get(base, 0)
+    seen[base] = n + 1
+    return base if n == 0 else f"{base}-{n}"
 
 
 @dataclass
 class Doc:
-    """A report being written in markdown and HTML side by side."""
+    """A report being written in markdown and HTML side by side, with a table of contents."""
 
     md: list[str] = field(default_factory=list)
     html: list[str] = field(default_factory=list)
     figures: dict[str, bytes] = field(default_factory=dict)
+    toc: list[tuple[int, str, str]] = field(default_factory=list)
+    toc_at: int | None = None
+    _ids: dict[str, int] = field(default_factory=dict)
 
-    def heading(self, level: int, text: str) -> None:
-        """Add a heading of ``level`` (1 = title)."""
+    def heading(self, level: int, text: str) -> str:
+        """Add a heading of ``level`` (1 = title); levels 2 and 3 enter the contents."""
+        ident = anchor(text, self._ids)
+        if level in (2, 3):
+            self.toc.append((level, text, ident))
         self.md.append(f"{'#' * level} {text}\n")
-        self.html.append(f"<h{level}>{html.escape(text)}</h{level}>")
+        self.html.append(f'<h{level} id="{ident}">{html.escape(text)}</h{level}>')
+        return ident
+
+    def contents_here(self) -> None:
+        """Put the table of contents at this point (filled in when the page is written)."""
+        self.toc_at = len(self.md)
+        self.md.append("")
+        self.html.append("")
 
     def para(self, text: str) -> None:
         """Add a paragraph of plain text."""
@@ -55,30 +88,58 @@ class Doc:
         self.md.append("".join(f"- {i}\n" for i in items))
         self.html.append("<ul>" + "".join(f"<li>{html.escape(i)}</li>" for i in items) + "</ul>")
 
-    def table(self, frame: pd.DataFrame) -> None:
-        """Add a table of already formatted cells."""
+    def table(self, frame: pd.DataFrame, what: str = "table") -> None:
+        """Add a table of already formatted cells; long ones collapse in the HTML page."""
         self.md.append(_md_table(frame))
-        self.html.append(frame.to_html(index=False, border=0, na_rep=""))
+        body = ('<div class="scroll">' + frame.to_html(index=False, border=0, na_rep="")
+                + "</div>")
+        if len(frame) > COLLAPSE_ROWS:
+            body = (f"<details><summary>{html.escape(what)}: {len(frame)} rows (show)</summary>"
+                    f"{body}</details>")
+        self.html.append(body)
 
     def figure(self, name: str, png: bytes, caption: str) -> None:
-        """Add figure ``figures/<name>`` (embedded as base64 PNG in the HTML)."""
+        """Add figure ``figures/<name>``: embedded as base64 PNG, linked to the full-size file."""
         self.figures[name] = png
-        self.md.append(f"![{caption}](figures/{name})\n")
+        self.md.append(f"[![{caption}](figures/{name})](figures/{name})\n")
         data = base64.b64encode(png).decode("ascii")
-        self.html.append(f'<figure><img alt="{html.escape(caption)}" '
-                         f'src="data:image/png;base64,{data}"><figcaption>'
-                         f"{html.escape(caption)}</figcaption></figure>")
+        self.html.append(f'<figure><a href="figures/{html.escape(name)}">'
+                         f'<img alt="{html.escape(caption)}" src="data:image/png;base64,{data}">'
+                         f"</a><figcaption>{html.escape(caption)} (click for full size)"
+                         "</figcaption></figure>")
 
-    def pre(self, text: str, lang: str = "") -> None:
-        """Add preformatted text."""
+    def pre(self, text: str, lang: str = "", summary: str | None = None) -> None:
+        """Add preformatted text; with ``summary``, collapsible in the HTML page."""
         self.md.append(f"```{lang}\n{text.rstrip()}\n```\n")
-        self.html.append(f"<pre>{html.escape(text)}</pre>")
+        block = f"<pre>{html.escape(text)}</pre>"
+        if summary:
+            block = f"<details><summary>{html.escape(summary)}</summary>{block}</details>"
+        self.html.append(block)
+
+    def _contents(self) -> tuple[str, str]:
+        md = "Contents:\n\n" + "".join(f"{'  ' * (lv - 2)}- [{t}](#{i})\n"
+                                       for lv, t, i in self.toc)
+        items = "".join(f'<li style="margin-left:{(lv - 2) * 1.5}em"><a href="#{i}">'
+                        f"{html.escape(t)}</a></li>" for lv, t, i in self.toc)
+        return md, f'<nav id="contents"><strong>Contents</strong><ul>{items}</ul></nav>'
+
+    def markdown(self) -> str:
+        """The whole markdown report."""
+        md = list(self.md)
+        if self.toc_at is not None:
+            md[self.toc_at] = self._contents()[0]
+        return "\n".join(md)
 
     def html_page(self, title: str) -> str:
         """The whole self-contained HTML page."""
-        body = "\n".join(self.html)
-        return (f'<!DOCTYPE html>\n<html><head><meta charset="utf-8"><title>{html.escape(title)}'
-                f"</title><style>{CSS}</style></head><body>\n{body}\n</body></html>\n")
+        parts = list(self.html)
+        if self.toc_at is not None:
+            parts[self.toc_at] = self._contents()[1]
+        body = "\n".join(parts)
+        return ('<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'
+                '<meta name="viewport" content="width=device-width, initial-scale=1">'
+                f"<title>{html.escape(title)}</title><style>{CSS}</style></head><body>\n"
+                f"{body}\n</body></html>\n")
 
 
 def _md_table(frame: pd.DataFrame) -> str:
@@ -123,66 +184,196 @@ def _metric_label(metric: str, runs: pd.DataFrame) -> str:
     return f"end-run reward (last {', '.join(map(str, ks))} episodes)"
 
 
-def _header(doc: Doc, manifest: Mapping[str, Any], runs: pd.DataFrame) -> None:
-    doc.heading(1, f"tamerbench report: {manifest.get('study', '?')}")
-    n_cond = len(runs[["task", "condition"]].drop_duplicates())
+# --- the context of a report ---------------------------------------------------------------
+
+@dataclass
+class Context:
+    """What every section reads: the frames of all studies and the report's options.
+
+    Attributes:
+        episodes: The episode frame (every study).
+        runs: Its run frame (:func:`stats.per_run_metrics`, with every parameter column).
+        manifests: One manifest per study, in the order given.
+        band: Learning-curve band, "ci" or "se".
+        alpha: Significance level.
+        rng: Generator of the display-only bootstraps.
+        prefix: Heading prefix of the study being rendered ("" for a one-study report).
+    """
+
+    episodes: pd.DataFrame
+    runs: pd.DataFrame
+    manifests: list[Mapping[str, Any]]
+    band: str = "ci"
+    alpha: float = 0.05
+    rng: np.random.Generator = field(default_factory=np.random.default_rng)
+    prefix: str = ""
+
+    @property
+    def studies(self) -> list[str]:
+        """Study names in manifest order (then any others found in the runs)."""
+        names = [str(m.get("study", "?")) for m in self.manifests]
+        found = list(self.runs["study"].unique()) if "study" in self.runs else []
+        return list(dict.fromkeys([*[n for n in names if n in found], *found])) or names
+
+    def subset(self, study: str | None = None, task: str | None = None) -> Context:
+        """The context restricted to one study and/or task."""
+        ep, runs = self.episodes, self.runs
+        if study is not None and "study" in runs:
+            ep, runs = ep[ep["study"] == study], runs[runs["study"] == study]
+        if task is not None:
+            ep, runs = ep[ep["task"] == task], runs[runs["task"] == task]
+        prefix = f"{study}, " if study is not None and len(self.studies) > 1 else self.prefix
+        return Context(ep, runs, self.manifests, self.band, self.alpha, self.rng, prefix)
+
+
+# --- sections ------------------------------------------------------------------------------
+
+def _header(doc: Doc, ctx: Context) -> None:
+    runs = ctx.runs
+    names = ctx.studies
+    doc.heading(1, f"tamerbench report: {' + '.join(names)}")
+    n_cond = len(runs[["study", "task", "condition"]].drop_duplicates()) if "study" in runs \
+        else len(runs[["task", "condition"]].drop_duplicates())
     lo, hi = int(runs["episodes"].min()), int(runs["episodes"].max())
-    doc.para(f"{len(runs)} runs in {n_cond} condition(s) on {runs['task'].nunique()} task(s); "
-             f"{lo if lo == hi else f'{lo} to {hi}'} counted episodes per run. "
-             "Sections: methods, one per task, then the study file and provenance.")
+    studies = f" from {len(names)} studies" if len(names) > 1 else ""
+    doc.para(f"{len(runs)} runs in {n_cond} condition(s) on {runs['task'].nunique()} task(s)"
+             f"{studies}; {lo if lo == hi else f'{lo} to {hi}'} counted episodes per run.")
+    doc.contents_here()
 
 
-def _methods(doc: Doc, band: str, alpha: float) -> None:
+def _methods(doc: Doc, ctx: Context) -> None:
     doc.heading(2, "Methods")
     doc.bullets([
         "Unit of analysis: the run. Each run gives two scalars: its mean reward over all "
         "counted episodes and its end-run reward (mean of its last k episodes).",
         "Intervals in tables are 95% Student-t confidence intervals over runs. Learning-curve "
-        f"bands are {BAND_LABELS[band]} of the per-episode mean over runs.",
+        f"bands are {BAND_LABELS[ctx.band]} of the per-episode mean over runs, cut to the "
+        "episode return's possible range; figures draw every run's value beside each interval.",
         "Comparisons: condition minus baseline (technique sarsa = SARSA-only, tamer = "
         "TAMER-only), Welch's t-test with the 95% CI of the difference, Hedges' g, "
         "Vargha-Delaney A12 (probability that a run of the condition beats a baseline run; "
         "its CI is a percentile bootstrap, for display only), and a Brunner-Munzel p-value as "
         "a pre-declared robustness check.",
-        f"Multiple comparisons: Holm correction at alpha = {alpha} within each family "
+        f"Multiple comparisons: Holm correction at alpha = {ctx.alpha} within each family "
         "(one task x metric x baseline condition); 'significant' refers to the Holm-adjusted p.",
         "Full success (paper): beats both baselines on both metrics; an intersection-union "
-        f"test of four one-sided Welch tests, each at alpha = {alpha}, no correction.",
+        f"test of four one-sided Welch tests, each at alpha = {ctx.alpha}, no correction.",
     ])
 
 
-def _power(doc: Doc, runs: pd.DataFrame, alpha: float) -> None:
-    notes = claims.power_notes(runs, alpha)
+def _power(doc: Doc, ctx: Context) -> None:
+    notes = claims.power_notes(ctx.runs, ctx.alpha)
     if notes.empty:
         return
     sizes = "; ".join(f"n = {n}: " + (f"d >= {m:.2f}" if np.isfinite(m) else "no test possible")
                       for n, m in zip(notes["n"], notes["mde"], strict=True))
     doc.para(f"Power note: some conditions have fewer than 20 runs. The smallest effect a "
-             f"two-sided Welch/t test at alpha = {alpha} detects with 80% power (Cohen's d, "
+             f"two-sided Welch/t test at alpha = {ctx.alpha} detects with 80% power (Cohen's d, "
              f"equal groups) is {sizes}. Read the results below as estimates with their CIs; a "
              "non-significant difference is not evidence of no difference.")
 
 
-def _mode_curves(summary: pd.DataFrame) -> dict[str, pd.DataFrame]:
-    """Curves per mode; a mode lacking a baseline technique borrows it from the other modes."""
-    is_base = summary["technique"].isin(claims.BASELINES)
-    modes = list(summary.loc[~is_base, "mode"].unique()) or list(summary["mode"].unique())
+def _facet(conds: pd.DataFrame) -> pd.Series:
+    """Per condition its Ĥ or trainer label when the study has several, else ""."""
+    others = conds[~conds["technique"].isin(claims.BASELINES)]
+    for col in ("hhat_path", "trainer"):
+        if col in conds and others[col].nunique(dropna=True) > 1:
+            stem = col == "hhat_path"
+            return conds[col].map(lambda v, stem=stem: "" if pd.isna(v) else
+                                  Path(str(v)).stem if stem else str(v))
+    return pd.Series("", index=conds.index)
+
+
+def _panels(conds: pd.DataFrame, simultaneous: bool) -> list[figures.Panel]:
+    """One panel, or one per technique x Ĥ/trainer with the matched baselines in each."""
+    conds = conds.assign(facet=_facet(conds))
+    sarsa = list(conds.loc[conds["technique"] == "sarsa", "condition"])
+    tamer = conds[conds["technique"] == "tamer"]
+    tamer_is_base = (tamer.groupby("facet").size() <= 1).all() if len(tamer) else True
+    base_techs = ("sarsa", "tamer") if tamer_is_base else ("sarsa",)
+    main = conds[~conds["technique"].isin(base_techs)]
+    windows = main.loc[main["train_episodes"] > 0, "train_start"].nunique() > 1 \
+        if simultaneous and "train_episodes" in main else False
+    if len(conds) <= MAX_LINES and not (windows and main["technique"].nunique() > 1):
+        return [figures.Panel("", tuple(conds["condition"]))]
+    panels = []
+    for (tech, facet), grp in main.groupby(["technique", "facet"], sort=False):
+        base = sarsa + (list(tamer.loc[tamer["facet"].isin((facet, "")), "condition"])
+                        if tamer_is_base else [])
+        title = f"{tech}, {facet}" if facet else str(tech)
+        panels.append(figures.Panel(title, (*grp["condition"], *base)))
+    return panels
+
+
+def _mode_conditions(conds: pd.DataFrame) -> dict[str, pd.DataFrame]:
+    """Conditions per mode; a mode lacking a baseline technique borrows it from the others."""
+    is_base = conds["technique"].isin(claims.BASELINES)
+    modes = list(conds.loc[~is_base, "mode"].unique()) or list(conds["mode"].unique())
     out = {}
     for mode in modes:
-        own = summary[summary["mode"] == mode]
-        borrowed = is_base & ~summary["technique"].isin(own["technique"])
-        out[mode] = pd.concat([own, summary[borrowed]])
+        own = conds[conds["mode"] == mode]
+        borrowed = is_base & ~conds["technique"].isin(own["technique"])
+        out[mode] = pd.concat([own, conds[borrowed]])
     return out
 
 
-def _curves(doc: Doc, episodes: pd.DataFrame, band: str, task: str) -> None:
-    per_mode = _mode_curves(stats.curve_summary(episodes, band))
-    for mode, summary in per_mode.items():
+def _bounds(runs: pd.DataFrame, task: str) -> tuple[float, float] | None:
+    if "max_steps" not in runs or runs["max_steps"].isna().all():
+        return None
+    return stats.return_range(task, float(runs["max_steps"].max()))
+
+
+def _curves(doc: Doc, ctx: Context, task: str) -> None:
+    conds = claims.conditions(ctx.runs)
+    summary = stats.curve_summary(ctx.episodes, ctx.band)
+    bounds = _bounds(ctx.runs, task)
+    if bounds is not None:
+        summary = summary.assign(low=summary["low"].clip(*bounds),
+                                 high=summary["high"].clip(*bounds))
+    per_mode = _mode_conditions(conds)
+    for mode, mc in per_mode.items():
         suffix = mode if len(per_mode) > 1 else ""
-        title = f"{task}{f' ({mode})' if suffix else ''}: learning curves"
-        fig = figures.learning_curves(summary, title, BAND_LABELS[band])
-        doc.figure(_slug("curves", task, suffix) + ".png", figures.to_png(fig),
-                   f"{title}, mean reward per episode with {BAND_LABELS[band]} band")
+        sim = mode == "simultaneous"
+        windows = {r.condition: (int(r.train_start), int(r.train_start + r.train_episodes - 1))
+                   for r in mc.itertuples() if sim and r.train_episodes > 0}
+        panels = _panels(mc, sim)
+        styles: dict[str, dict[str, object]] = {}
+        for p in panels:
+            techs = mc.set_index("condition").loc[list(p.conditions), "technique"]
+            main = set(techs.iloc[:1]) if p.title else set()
+            styles |= figures.line_styles(techs.reset_index(),
+                                          [b for b in claims.BASELINES if b not in main])
+        zoom = figures.ZOOM_EPISODES.get(task, 0)
+        curves = figures.Curves(summary[summary["condition"].isin(mc["condition"])], panels,
+                                styles, windows, zoom if ctx.runs["episodes"].max() > 2 * zoom
+                                else 0, BAND_LABELS[ctx.band])
+        title = f"{ctx.prefix}{task}{f' ({mode})' if suffix else ''}: learning curves"
+        cut = f", cut to the possible return range [{bounds[0]:g}, {bounds[1]:g}]" if bounds \
+            else ""
+        zoomed = (f"; right of each panel the first {curves.zoom} episodes, left the whole run "
+                  f"scaled to the episodes after {curves.zoom}") if curves.zoom else ""
+        shaded = "; shaded: training window" if windows else ""
+        doc.figure(_slug("curves", ctx.prefix.rstrip(", "), task, suffix) + ".png",
+                   figures.to_png(figures.learning_curves(curves, title)),
+                   f"{title}, mean reward per episode over runs, band {BAND_LABELS[ctx.band]}"
+                   f"{cut}{zoomed}{shaded}")
+
+
+def _scores(doc: Doc, ctx: Context, task: str) -> None:
+    """Per-run score figure: every condition's mean, 95% CI and runs, per metric."""
+    conds = claims.conditions(ctx.runs)
+    summ = stats.summarize(ctx.runs, by=["condition"])
+    bounds = _bounds(ctx.runs, task)
+    if bounds is not None:
+        summ = summ.assign(low=summ["low"].clip(*bounds), high=summ["high"].clip(*bounds))
+    values = {(c, m): g[m].to_numpy(dtype=float) for c, g in ctx.runs.groupby("condition")
+              for m in stats.METRICS}
+    title = f"{ctx.prefix}{task}: per-run scores"
+    cut = " (intervals cut to the possible return range)" if bounds else ""
+    doc.figure(_slug("scores", ctx.prefix.rstrip(", "), task) + ".png",
+               figures.to_png(figures.scores(summ, values, conds[["condition", "technique"]],
+                                             title, bounds)),
+               f"{title}: mean and 95% CI per condition{cut}, each dot one run")
 
 
 def _varying(conds: pd.DataFrame) -> list[str]:
@@ -190,7 +381,8 @@ def _varying(conds: pd.DataFrame) -> list[str]:
     return [c for c in cols if conds[c].nunique(dropna=False) > 1]
 
 
-def _condition_table(doc: Doc, runs: pd.DataFrame) -> None:
+def _condition_table(doc: Doc, ctx: Context) -> None:
+    runs = ctx.runs
     conds = claims.conditions(runs)
     summ = stats.summarize(runs, by=["condition"])
     table = conds[["condition", "technique", *_varying(conds), "n"]].rename(columns={"n": "runs"})
@@ -198,8 +390,8 @@ def _condition_table(doc: Doc, runs: pd.DataFrame) -> None:
         s = summ[summ["metric"] == metric].set_index("condition")
         cells = [_ci(*s.loc[c, ["mean", "low", "high"]]) for c in table["condition"]]
         table[f"{_metric_label(metric, runs)} (95% CI)"] = cells
-    doc.heading(3, "Per-condition results")
-    doc.table(table.astype(str).replace({"nan": ""}))
+    doc.heading(3, f"{ctx.prefix}Per-condition results")
+    doc.table(table.astype(str).replace({"nan": ""}), "per-condition results")
 
 
 def _comparison_table(fam: pd.DataFrame) -> pd.DataFrame:
@@ -219,25 +411,30 @@ def _comparison_table(fam: pd.DataFrame) -> pd.DataFrame:
     })
 
 
-def _comparisons(doc: Doc, runs: pd.DataFrame, rng: np.random.Generator, alpha: float) -> None:
-    comp = claims.comparisons(runs, rng, alpha)
-    doc.heading(3, "Comparisons with the baselines")
+def _comparisons(doc: Doc, ctx: Context) -> None:
+    runs = ctx.runs
+    comp = claims.comparisons(runs, ctx.rng, ctx.alpha)
+    doc.heading(3, f"{ctx.prefix}Comparisons with the baselines")
     if comp.empty:
         doc.para("No comparisons: this task needs a baseline condition (technique sarsa or "
                  "tamer) and at least one other condition.")
         return
     for (metric, base), fam in comp.groupby(["metric", "baseline"], sort=False):
         doc.heading(4, f"{_metric_label(metric, runs)}: conditions vs baseline '{base}'")
+        better = fam["significant"] & (fam["diff"] > 0)
+        worse = fam["significant"] & (fam["diff"] < 0)
         doc.para(f"Holm family of {len(fam)} test(s). Significant after correction: "
-                 f"{', '.join(fam.loc[fam['significant'], 'condition']) or 'none'}.")
-        doc.table(_comparison_table(fam))
+                 f"{', '.join(fam.loc[fam['significant'], 'condition']) or 'none'}. "
+                 f"Better than '{base}': {int(better.sum())}; worse: {int(worse.sum())}.")
+        doc.table(_comparison_table(fam), f"comparisons with '{base}'")
 
 
-def _full_success(doc: Doc, runs: pd.DataFrame, alpha: float) -> None:
+def _full_success(doc: Doc, ctx: Context) -> None:
+    runs = ctx.runs
     if not set(claims.BASELINES) <= set(runs["technique"]):
         return
-    fs = claims.full_success(runs, alpha)
-    doc.heading(3, "Full success (paper §3 criterion)")
+    fs = claims.full_success(runs, ctx.alpha)
+    doc.heading(3, f"{ctx.prefix}Full success (paper §3 criterion)")
     if fs.empty:
         doc.para("Both baselines are present but no other technique is: nothing to test.")
         return
@@ -250,41 +447,65 @@ def _full_success(doc: Doc, runs: pd.DataFrame, alpha: float) -> None:
                        ("p_end_reward_tamer", "end-run > TAMER-only")):
         table[f"p ({label})"] = fs[col].map(_p)
     table["full success"] = fs["full_success"].map({True: "yes", False: "no"})
-    doc.para(f"One-sided Welch p-values; full success iff all four are below alpha = {alpha} "
-             "(intersection-union test, no correction needed).")
-    doc.table(table)
+    doc.para(f"One-sided Welch p-values; full success iff all four are below alpha = "
+             f"{ctx.alpha} (intersection-union test, no correction needed).")
+    doc.table(table, "full success")
 
 
-def _sensitivity(doc: Doc, runs: pd.DataFrame, task: str) -> None:
-    """Metric against each swept parameter: swept series as lines, baselines as references."""
+def _sensitivity(doc: Doc, ctx: Context, task: str) -> None:
+    """Metric against each swept parameter per Ĥ/trainer: swept series as lines (Fig. 3)."""
+    runs = ctx.runs
     axes = [(p, f"{p} sensitivity") for p in claims.sweep_axes(runs)]
     axes += [(p, "trainer robustness") for p in claims.robustness_axes(runs)]
     if not axes:
         return
-    doc.heading(3, "Sensitivity and robustness")
+    doc.heading(3, f"{ctx.prefix}Sensitivity and robustness")
     mixed = runs["mode"].nunique() > 1
     series = runs["technique"] + (" (" + runs["mode"] + ")" if mixed else "")
-    runs = runs.assign(series=series)
+    runs = runs.assign(series=series, facet=_facet(runs))
+    facets = [f for f in runs["facet"].unique() if f] or [""]
     for param, kind in axes:
-        swept = runs.groupby("series")[param].transform("nunique") > 1
+        swept = runs.groupby(["facet", "series"])[param].transform("nunique") > 1
         shown = runs[swept | runs["technique"].isin(claims.BASELINES)]
-        summ = stats.summarize(shown, by=["series", "technique", param])
-        title = f"{task}: {kind}, metrics against {param}"
-        fig = figures.sensitivity(summ, param, title)
-        name = _slug("robust" if kind.startswith("trainer") else "sensitivity", param, task)
-        name += ".png"
-        doc.figure(name, figures.to_png(fig), f"{title} (mean over runs, 95% CI)")
+        shown = _spread_baselines(shown, facets)
+        summ = stats.summarize(shown, by=["facet", "series", "technique", param])
+        bounds = _bounds(runs, task)
+        if bounds is not None:
+            summ = summ.assign(low=summ["low"].clip(*bounds), high=summ["high"].clip(*bounds))
+        values = {(f, s, v, m): g[m].to_numpy(dtype=float)
+                  for (f, s, v), g in shown.groupby(["facet", "series", param], dropna=False)
+                  for m in stats.METRICS}
+        title = f"{ctx.prefix}{task}: {kind}, metrics against {param}"
+        fig = figures.sensitivity(summ, values, param, facets, title)
+        name = _slug("robust" if kind.startswith("trainer") else "sensitivity", param,
+                     ctx.prefix.rstrip(", "), task) + ".png"
+        hhats = "hhat_path" in runs and runs["hhat_path"].nunique() > 1
+        per = f" per {'Ĥ' if hhats else 'trainer'}" if facets != [""] else ""
+        doc.figure(name, figures.to_png(fig),
+                   f"{title}{per} (mean over runs, 95% CI cut to the possible return range, "
+                   "dots: runs; horizontal lines: baselines)")
 
 
-def _prior_learning(doc: Doc, episodes: pd.DataFrame) -> None:
+def _spread_baselines(shown: pd.DataFrame, facets: list[str]) -> pd.DataFrame:
+    """Baselines without a facet (SARSA-only) appear in every facet's panel."""
+    if facets == [""]:
+        return shown
+    blank = shown["facet"] == ""
+    copies = [shown[blank].assign(facet=f) for f in facets]
+    return pd.concat([shown[~blank], *copies], ignore_index=True)
+
+
+def _prior_learning(doc: Doc, ctx: Context, task: str) -> None:
     """Fig. 7 of the paper: training after MDP-only learning vs from the start (§4.3)."""
-    table = claims.prior_learning(episodes)
+    table = claims.prior_learning(ctx.episodes, ctx.runs)
     if table.empty:
         return
-    doc.heading(3, "Training after prior MDP-only learning vs from the start (paper Fig. 7)")
+    doc.heading(3, f"{ctx.prefix}Training after prior MDP-only learning vs from the start "
+                "(paper Fig. 7)")
     doc.para("Equal-length windows that both begin with training: episodes 1..m-n of the "
              "runs trained from episode 1 against episodes n+1..m of the runs trained from "
-             "episode n+1. Welch's t-test of the difference (later minus from start).")
+             "episode n+1; the two conditions have every other parameter equal. Welch's "
+             "t-test of the difference (later minus from start).")
     shown = pd.DataFrame({
         "technique": table["technique"], "trainer": table["trainer"],
         "from start": table["from start"], "after prior learning": table["after prior learning"],
@@ -295,7 +516,48 @@ def _prior_learning(doc: Doc, episodes: pd.DataFrame) -> None:
                                 zip(table["diff"], table["ci_low"], table["ci_high"], strict=True)],
         "p": [_p(p) for p in table["p"]],
     })
-    doc.table(shown)
+    doc.table(shown, "prior learning")
+    title = f"{ctx.prefix}{task}: with and without prior MDP-only learning (paper Fig. 7)"
+    doc.figure(_slug("prior", ctx.prefix.rstrip(", "), task) + ".png",
+               figures.to_png(figures.prior_learning(table, title)),
+               f"{title}: mean reward over the equal-length window, bars ±1 SE as in the paper, "
+               "dots: runs")
+
+
+def _diagnostics(doc: Doc, ctx: Context) -> None:
+    """Trainer diagnostics per condition with a trainer (feedback, time, credit, Ĥ quality)."""
+    table = stats.trainer_diagnostics(ctx.episodes)
+    if table.empty:
+        return
+    doc.heading(3, f"{ctx.prefix}Trainer diagnostics")
+    seq = ctx.runs[(ctx.runs["mode"] == "sequential") & (ctx.runs["trainer"] != "none")]
+    notes = ["Per run, over its training episodes, then mean [min, max] over runs: feedback "
+             "events and presses per training episode, simulated seconds the trainer was "
+             "active, credit accuracy (mean over episodes with credited feedback) and the share "
+             "of a fixed state sample where argmax Ĥ is the oracle's greedy action, at the end "
+             "of the run."]
+    if len(seq) and (table.loc[table["mode"] == "sequential", "recorded training episodes"]
+                     == 0).any():
+        notes.append("Sequential runs: these results do not record the phase-1 (training) "
+                     "episodes, so their feedback counts, presses and seconds are not "
+                     "available; the agreement is that of Ĥ after phase 1.")
+    doc.para(" ".join(notes))
+    doc.table(table.astype(str).replace({"nan": "n/a"}), "trainer diagnostics")
+
+
+def _task_sections(doc: Doc, ctx: Context) -> None:
+    """Every section of one study's task."""
+    task = str(ctx.runs["task"].iloc[0])
+    doc.heading(2, f"{ctx.prefix}Task: {task}" if not ctx.prefix else f"{ctx.prefix}{task}")
+    _power(doc, ctx)
+    _curves(doc, ctx, task)
+    _scores(doc, ctx, task)
+    _condition_table(doc, ctx)
+    _comparisons(doc, ctx)
+    _full_success(doc, ctx)
+    _sensitivity(doc, ctx, task)
+    _prior_learning(doc, ctx, task)
+    _diagnostics(doc, ctx)
 
 
 def _field(value: object) -> str:
@@ -304,16 +566,22 @@ def _field(value: object) -> str:
     return "" if value is None else str(value)
 
 
-def _provenance(doc: Doc, manifest: Mapping[str, Any]) -> None:
+def _provenance(doc: Doc, ctx: Context) -> None:
     doc.heading(2, "Study file and provenance")
-    keys = [k for k in manifest if k not in ("study_text", "sessions")]
-    doc.table(pd.DataFrame({"field": keys, "value": [_field(manifest[k]) for k in keys]}))
-    sessions = manifest.get("sessions") or []
-    if sessions:
-        doc.heading(3, "Execution sessions")
-        doc.table(pd.DataFrame(sessions).map(_field))
-    doc.heading(3, "Study file")
-    doc.pre(str(manifest.get("study_text", "")), "toml")
+    for manifest in ctx.manifests:
+        name = str(manifest.get("study", "?"))
+        if len(ctx.manifests) > 1:
+            doc.heading(3, f"Study {name}")
+        keys = [k for k in manifest if k not in ("study_text", "sessions")]
+        doc.table(pd.DataFrame({"field": keys, "value": [_field(manifest[k]) for k in keys]}),
+                  "manifest")
+        sessions = manifest.get("sessions") or []
+        if sessions:
+            doc.heading(3 if len(ctx.manifests) == 1 else 4, "Execution sessions")
+            doc.table(pd.DataFrame(sessions).map(_field), "execution sessions")
+        doc.heading(3 if len(ctx.manifests) == 1 else 4, "Study file")
+        doc.pre(str(manifest.get("study_text", "")), "toml",
+                summary=f"the study file of {name} (show)")
 
 
 def _write_atomic(path: Path, data: bytes) -> None:
@@ -329,34 +597,42 @@ def _write_atomic(path: Path, data: bytes) -> None:
         raise
 
 
-def render(episodes: pd.DataFrame, manifest: Mapping[str, Any], band: str = "ci",
-           end_window: int | Mapping[str, int] | None = None, alpha: float = 0.05,
-           seed: int = 0) -> Doc:
+def context(episodes: pd.DataFrame, manifest: Mapping[str, Any] | Sequence[Mapping[str, Any]],
+            band: str = "ci", end_window: int | Mapping[str, int] | None = None,
+            alpha: float = 0.05, seed: int = 0) -> Context:
+    """The :class:`Context` of an episode frame and its manifest(s) (see :func:`render`)."""
+    if band not in BAND_LABELS:
+        raise ValueError(f"band must be one of {', '.join(BAND_LABELS)}, got {band!r}")
+    manifests = [manifest] if isinstance(manifest, Mapping) else list(manifest)
+    runs = stats.per_run_metrics(episodes, end_window, columns=claims.parameter_columns(episodes))
+    return Context(episodes, runs, manifests, band, alpha, np.random.default_rng(seed))
+
+
+def render(episodes: pd.DataFrame, manifest: Mapping[str, Any] | Sequence[Mapping[str, Any]],
+           band: str = "ci", end_window: int | Mapping[str, int] | None = None,
+           alpha: float = 0.05, seed: int = 0) -> Doc:
     """The report of the episode frame ``episodes`` as a :class:`Doc` (nothing written).
 
-    ``end_window``: end-run window k (int, or task -> k; default 10 for mountain car,
-    5 for cart pole). ``seed`` seeds the display-only bootstrap of the A12 CIs.
+    ``manifest``: the study's manifest, or one per study when ``episodes`` holds several
+    (column ``study``). ``end_window``: end-run window k (int, or task -> k; default 10 for
+    mountain car, 5 for cart pole). ``seed`` seeds the display-only bootstraps.
     """
-    rng = np.random.default_rng(seed)
-    runs = stats.per_run_metrics(episodes, end_window)
+    ctx = context(episodes, manifest, band, end_window, alpha, seed)
     doc = Doc()
-    _header(doc, manifest, runs)
-    _methods(doc, band, alpha)
-    for task in sorted(runs["task"].unique()):
-        doc.heading(2, f"Task: {task}")
-        task_runs = runs[runs["task"] == task]
-        _power(doc, task_runs, alpha)
-        _curves(doc, episodes[episodes["task"] == task], band, task)
-        _condition_table(doc, task_runs)
-        _comparisons(doc, task_runs, rng, alpha)
-        _full_success(doc, task_runs, alpha)
-        _sensitivity(doc, task_runs, task)
-        _prior_learning(doc, episodes[episodes["task"] == task])
-    _provenance(doc, manifest)
+    _header(doc, ctx)
+    _methods(doc, ctx)
+    # Sections over every study go here, one call each: section(doc, ctx).
+    for study in ctx.studies:
+        sub = ctx.subset(study)
+        for task in sorted(sub.runs["task"].unique()):
+            _task_sections(doc, sub.subset(task=task) if len(ctx.studies) == 1
+                           else ctx.subset(study, task))
+    _provenance(doc, ctx)
     return doc
 
 
-def build_report(episodes: pd.DataFrame, manifest: Mapping[str, Any], out: str | Path,
+def build_report(episodes: pd.DataFrame,
+                 manifest: Mapping[str, Any] | Sequence[Mapping[str, Any]], out: str | Path,
                  **options: Any) -> Path:
     """Write ``out/report.md``, ``out/report.html`` and ``out/figures/*.png``; return ``out``.
 
@@ -366,23 +642,48 @@ def build_report(episodes: pd.DataFrame, manifest: Mapping[str, Any], out: str |
     doc = render(episodes, manifest, **options)
     for name, png in doc.figures.items():
         _write_atomic(out / "figures" / name, png)
-    _write_atomic(out / "report.md", "\n".join(doc.md).encode())
-    title = f"tamerbench report: {manifest.get('study', '?')}"
+    _write_atomic(out / "report.md", doc.markdown().encode())
+    names = [m.get("study", "?") for m in ([manifest] if isinstance(manifest, Mapping)
+                                          else manifest)]
+    title = f"tamerbench report: {' + '.join(map(str, names))}"
     _write_atomic(out / "report.html", doc.html_page(title).encode())
     return out
 
 
-def cli_report(args: argparse.Namespace) -> int:
-    """``tamerbench report RESULTS_DIR [--out DIR] [--band ci|se]``."""
+def load_results(folders: Sequence[str | Path]) -> tuple[pd.DataFrame, list[dict[str, Any]]]:
+    """The episode frame of several results folders and their manifests, in that order.
+
+    Raises:
+        UserError: a folder without run files or episodes, or two folders of one study.
+    """
     from tamerbench import results
 
-    src = Path(args.results_dir)
-    if not results.run_files(src):
-        raise UserError(f"no results in {src} (expected {src / 'runs'}/<run_id>.parquet)")
-    episodes, manifest = results.load(src), results.load_manifest(src)
-    if episodes.empty:
-        raise UserError(f"no episodes in the results of {src}")
-    out = Path(args.out) if args.out else Path("reports") / str(manifest.get("study", src.name))
-    build_report(episodes, manifest, out, band=getattr(args, "band", "ci"))
+    frames, manifests = [], []
+    for src in map(Path, folders):
+        if not results.run_files(src):
+            raise UserError(f"no results in {src} (expected {src / 'runs'}/<run_id>.parquet)")
+        episodes, manifest = results.load(src), results.load_manifest(src)
+        if episodes.empty:
+            raise UserError(f"no episodes in the results of {src}")
+        frames.append(episodes)
+        manifests.append(manifest)
+    names = [str(m.get("study")) for m in manifests]
+    dup = sorted({n for n in names if names.count(n) > 1})
+    if dup:
+        raise UserError(f"results of study {dup[0]} given twice; pass each study's folder once")
+    frame = frames[0] if len(frames) == 1 else pd.concat(frames, ignore_index=True)
+    return frame, manifests
+
+
+def cli_report(args: argparse.Namespace) -> int:
+    """``tamerbench report RESULTS_DIR [RESULTS_DIR ...] [--out DIR] [--band ci|se]``."""
+    folders = args.results_dir if isinstance(args.results_dir, list) else [args.results_dir]
+    if len(folders) > 1 and not args.out:
+        raise UserError("a report of several results folders needs --out DIR")
+    episodes, manifests = load_results(folders)
+    name = manifests[0].get("study", Path(folders[0]).name)
+    out = Path(args.out) if args.out else Path("reports") / str(name)
+    build_report(episodes, manifests if len(manifests) > 1 else manifests[0], out,
+                 band=getattr(args, "band", "ci"))
     print(f"wrote {out / 'report.md'}, {out / 'report.html'} and {out / 'figures'}/")
     return 0

@@ -91,26 +91,122 @@ def _window(task: str, end_window: int | Mapping[str, int] | None) -> int:
     return {**END_WINDOW, **(end_window or {})}.get(task, 10)
 
 
+def promote_numeric(frame: pd.DataFrame) -> pd.DataFrame:
+    """``frame`` with every object column whose non-null values are all numbers made float.
+
+    Run files of runs without a trainer store the ``trainer_*`` parameters as nulls, so
+    combining them with other runs' files can leave those columns ``object``; numeric
+    parameters must stay numeric (a robustness axis, a sort order). Booleans and strings
+    are left as they are.
+    """
+    out = {}
+    for col in [c for c in frame.columns if frame[c].dtype == "object"]:
+        values = frame[col].dropna()
+        if len(values) and all(isinstance(v, int | float | np.integer | np.floating)
+                               and not isinstance(v, bool | np.bool_) for v in values):
+            out[col] = pd.to_numeric(frame[col], errors="coerce").astype(float)
+    return frame.assign(**out) if out else frame
+
+
 def per_run_metrics(episodes: pd.DataFrame,
-                    end_window: int | Mapping[str, int] | None = None) -> pd.DataFrame:
+                    end_window: int | Mapping[str, int] | None = None,
+                    columns: Sequence[str] = ()) -> pd.DataFrame:
     """The run frame: one row per ``run_id`` of the episode frame.
 
-    Columns: the run's descriptors (RUN_COLUMNS, ``trainer_*`` and ``hhat_*`` present),
+    Columns: the run's descriptors (RUN_COLUMNS, ``trainer_*``, ``hhat_*`` and the extra
+    per-run ``columns`` present, numeric ones promoted by :func:`promote_numeric`),
     ``episodes``, ``end_window`` (k), ``mean_reward`` (mean over counted episodes) and
     ``end_reward`` (mean of the last k counted episodes; k from ``end_window``: an int for
     every task, or a task -> k mapping over END_WINDOW).
     """
-    ep = counted_episodes(episodes).sort_values(["run_id", "episode"])
-    desc = [c for c in (*RUN_COLUMNS, *trainer_columns(ep), *hhat_columns(ep)) if c in ep.columns]
-    groups = ep.groupby("run_id", sort=True)
-    runs = groups[desc].first()
-    runs["episodes"] = groups.size()
+    ep = counted_episodes(episodes).sort_values(["run_id", "episode"], kind="stable")
+    want = (*RUN_COLUMNS, *trainer_columns(ep), *hhat_columns(ep), *columns)
+    desc = list(dict.fromkeys(c for c in want if c in ep.columns))
+    run_ids = ep["run_id"].to_numpy()
+    starts = np.flatnonzero(np.r_[True, run_ids[1:] != run_ids[:-1]])
+    ends = np.r_[starts[1:], len(ep)]
+    runs = ep.iloc[starts][["run_id", *desc]].reset_index(drop=True)
+    runs = promote_numeric(runs)
+    runs["episodes"] = ends - starts
     runs["end_window"] = [_window(t, end_window) for t in runs["task"]]
-    rewards = groups["reward"].apply(lambda s: s.to_numpy(dtype=float))
-    runs["mean_reward"] = [float(run_mean(r)) for r in rewards]
-    runs["end_reward"] = [float(end_run_mean(r, k)) for r, k in zip(rewards, runs["end_window"],
-                                                                      strict=True)]
-    return runs.reset_index()
+    k = runs["end_window"].to_numpy()
+    if len(k) and k.min() < 1:
+        raise ValueError(f"end-run window must be >= 1 episode, got {k.min()}")
+    reward = np.r_[ep["reward"].to_numpy(dtype=float), 0.0]
+    runs["mean_reward"] = np.add.reduceat(reward, starts) / (ends - starts) if len(starts) \
+        else np.array([])
+    first = np.maximum(ends - k, starts)
+    ends_sum = np.add.reduceat(reward, np.column_stack([first, ends]).ravel())[::2] \
+        if len(starts) else np.array([])
+    runs["end_reward"] = ends_sum / (ends - first)
+    return runs
+
+
+def return_range(task: str, max_steps: float) -> tuple[float, float]:
+    """The possible range of one episode's return with a step cap of ``max_steps``.
+
+    Mountain car: -1 per step, so [-max_steps, 0]. Cart pole: +1 per step and at worst
+    -1 on failure (Knox's copy), so [-1, max_steps].
+    """
+    if task == "mountain_car":
+        return -float(max_steps), 0.0
+    if task == "cart_pole":
+        return -1.0, float(max_steps)
+    raise ValueError(f"unknown task {task!r}")
+
+
+DIAGNOSTICS = ("feedback_events", "presses", "active_seconds", "credit_accuracy",
+               "oracle_agreement")
+
+
+def trainer_diagnostics(episodes: pd.DataFrame) -> pd.DataFrame:
+    """Per condition with a trainer: what the trainer did and how good Ĥ became.
+
+    Input: the episode frame (every recorded episode, also sequential phase-1 episodes
+    when recorded with ``training`` set). Per run: training episodes recorded, feedback
+    events and presses per training episode, simulated seconds the trainer was active
+    (sum), credit accuracy (mean over episodes where it is defined) and ``oracle_agreement``
+    of the run's last episode. Per condition: runs and, per quantity, the mean over runs
+    with the smallest and largest run, formatted "mean [min, max]". Empty when no run
+    has a trainer or the diagnostic columns are missing.
+    """
+    need = {"trainer", "training", *DIAGNOSTICS}
+    if not need <= set(episodes.columns):
+        return pd.DataFrame()
+    ep = episodes[episodes["trainer"].notna() & (episodes["trainer"] != "none")]
+    if ep.empty:
+        return pd.DataFrame()
+    ep = ep.sort_values(["run_id", "episode"], kind="stable")
+    train = ep[ep["training"].astype(bool)]
+    g, gt = ep.groupby("run_id", sort=True), train.groupby("run_id", sort=True)
+    per_run = g[["condition", "mode"]].first()
+    n_train = gt.size().reindex(per_run.index, fill_value=0)
+    per_run["recorded training episodes"] = n_train
+    for col, label in (("feedback_events", "feedback events / training episode"),
+                       ("presses", "presses / training episode")):
+        total = gt[col].sum().reindex(per_run.index)
+        per_run[label] = (total / n_train).where(n_train > 0)
+    per_run["trainer seconds (simulated)"] = g["active_seconds"].sum()
+    per_run["credit accuracy"] = g["credit_accuracy"].mean()
+    per_run["oracle agreement at the end"] = g["oracle_agreement"].last()
+    rows = []
+    for cond, grp in per_run.groupby("condition", sort=True):
+        row: dict[str, object] = {"condition": cond, "mode": grp["mode"].iloc[0],
+                                  "runs": len(grp)}
+        for col in per_run.columns[2:]:
+            row[col] = _spread(grp[col].to_numpy(dtype=float))
+        row["recorded training episodes"] = int(grp["recorded training episodes"].min())
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def _spread(x: np.ndarray) -> str:
+    x = x[~np.isnan(x)]
+    if not x.size:
+        return "n/a"
+    fmt = (lambda v: f"{v:.3g}") if abs(x).max() < 100 else (lambda v: f"{v:.0f}")
+    return fmt(x.mean()) if x.min() == x.max() else \
+        f"{fmt(x.mean())} [{fmt(x.min())}, {fmt(x.max())}]"
 
 
 def mean_ci(x: Sequence[float], confidence: float = 0.95) -> Interval:
@@ -192,25 +288,39 @@ def a12(a: Sequence[float], b: Sequence[float]) -> float:
     return float(stats.mannwhitneyu(a, b).statistic / (a.size * b.size))
 
 
-def _a12_stat(a: np.ndarray, b: np.ndarray, axis: int = -1) -> np.ndarray:
-    u = stats.mannwhitneyu(a, b, axis=axis, method="asymptotic").statistic
-    return u / (a.shape[axis] * b.shape[axis])
+def a12_bootstrap(a: Sequence[float], b: Sequence[float], rng: np.random.Generator,
+                  n_resamples: int = 2000) -> np.ndarray:
+    """A12 of ``n_resamples`` bootstrap resamples (runs resampled within each group).
+
+    Vectorised: with W[i, j] = 1, 0.5 or 0 as a_i >, =, < b_j, a resample drawing run i
+    of ``a`` c_i times and run j of ``b`` d_j times has A12 = c W d / (n1 n2). The indices
+    are drawn from ``rng`` (a's block of n_resamples x n1, then b's).
+    """
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    n1, n2 = a.size, b.size
+    wins = (a[:, None] > b[None, :]) + 0.5 * (a[:, None] == b[None, :])
+    ia = rng.integers(0, n1, size=(n_resamples, n1))
+    ib = rng.integers(0, n2, size=(n_resamples, n2))
+    rows = np.arange(n_resamples)[:, None]
+    ca = np.zeros((n_resamples, n1))
+    cb = np.zeros((n_resamples, n2))
+    np.add.at(ca, (rows, ia), 1.0)
+    np.add.at(cb, (rows, ib), 1.0)
+    return ((ca @ wins) * cb).sum(axis=1) / (n1 * n2)
 
 
 def a12_bootstrap_ci(a: Sequence[float], b: Sequence[float], rng: np.random.Generator,
                      confidence: float = 0.95, n_resamples: int = 2000) -> tuple[float, float]:
-    """Percentile bootstrap CI of A12 (runs resampled within each group); for display only.
+    """Percentile bootstrap CI of A12 (:func:`a12_bootstrap`); for display only.
 
     NaN bounds when a group has fewer than two runs (``rng`` is then not drawn from).
     """
-    data = (np.asarray(a, dtype=float), np.asarray(b, dtype=float))
-    if min(x.size for x in data) < 2:
+    if min(np.size(a), np.size(b)) < 2:
         return np.nan, np.nan
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        res = stats.bootstrap(data, _a12_stat, n_resamples=n_resamples, vectorized=True,
-                              confidence_level=confidence, method="percentile", rng=rng)
-    return float(res.confidence_interval.low), float(res.confidence_interval.high)
+    draws = a12_bootstrap(a, b, rng, n_resamples)
+    tail = (1 - confidence) / 2
+    low, high = np.quantile(draws, [tail, 1 - tail])
+    return float(low), float(high)
 
 
 def brunner_munzel_p(a: Sequence[float], b: Sequence[float]) -> float:
