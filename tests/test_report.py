@@ -334,3 +334,50 @@ def test_several_results_folders_make_one_report(tmp_path, monkeypatch):
     assert "| action_biasing b=2 | " in md.split("## synth2, mountain_car")[1]
     assert "| action_biasing b=2 | " not in md.split("## synth2, mountain_car")[0]
     assert cli.main(["report", str(a), str(a), "--out", "x"]) == 2
+
+
+PAGE_CHECKS = """() => {
+  const imgs = [...document.images].map(i => [i.complete, i.naturalWidth]);
+  const links = [...document.querySelectorAll('a[href^="#"]')].map(a => a.getAttribute('href'));
+  const missing = links.filter(h => !document.getElementById(decodeURIComponent(h.slice(1))));
+  const body = document.body.getBoundingClientRect().right;
+  const wide = [...document.querySelectorAll('table')].filter(t => {
+    const box = t.closest('.scroll');
+    const shown = t.closest('details') === null || t.closest('details').open;
+    return shown && (box === null ? t.getBoundingClientRect().right > body + 1
+                                  : box.getBoundingClientRect().right > body + 1);
+  }).length;
+  const overflow = document.documentElement.scrollWidth > window.innerWidth + 1;
+  return {imgs, links: links.length, missing, wide, overflow};
+}"""
+
+
+def _check_page(page, html_file: Path, width: int) -> dict:
+    page.set_viewport_size({"width": width, "height": 900})
+    page.goto(html_file.as_uri())
+    page.evaluate("() => document.querySelectorAll('details').forEach(d => d.open = true)")
+    return page.evaluate(PAGE_CHECKS)
+
+
+def _browser_checks(html_file: Path) -> None:
+    from tests.browser import browser_page
+
+    with browser_page() as page:
+        for width in (400, 1400):
+            got = _check_page(page, html_file, width)
+            assert got["imgs"] and all(ok and w > 0 for ok, w in got["imgs"]), got["imgs"]
+            assert got["links"] > 3 and got["missing"] == []
+            assert got["wide"] == 0, f"{got['wide']} table(s) wider than the page at {width} px"
+            assert not got["overflow"], f"the page scrolls sideways at {width} px"
+        assert page.console_errors == []
+
+
+def test_report_page_in_a_real_browser(report):
+    out, _, _ = report
+    _browser_checks(out / "report.html")
+
+
+@pytest.mark.slow
+def test_report_page_of_a_shipped_study_in_a_real_browser(simultaneous):
+    _, out = simultaneous
+    _browser_checks(out / "report.html")
