@@ -62,9 +62,11 @@ def _pairs(conds: pd.DataFrame) -> Iterator[tuple[pd.Series, str]]:
                 yield row, b
 
 
-def _values(runs: pd.DataFrame, task: str, condition: str, metric: str) -> np.ndarray:
-    sel = (runs["task"] == task) & (runs["condition"] == condition)
-    return runs.loc[sel, metric].to_numpy(dtype=float)
+def _values(runs: pd.DataFrame) -> dict[tuple[str, str, str], np.ndarray]:
+    """(task, condition, metric) -> the runs' values, for every condition of the run frame."""
+    return {(task, cond, metric): grp[metric].to_numpy(dtype=float)
+            for (task, cond), grp in runs.groupby(["task", "condition"], sort=False)
+            for metric in stats.METRICS}
 
 
 def _compare(a: np.ndarray, b: np.ndarray, rng: np.random.Generator,
@@ -86,12 +88,12 @@ def comparisons(runs: pd.DataFrame, rng: np.random.Generator, alpha: float = 0.0
     ``p_holm``/``significant``: Holm correction within each family (task x metric x
     baseline condition) at ``alpha``.
     """
-    conds = conditions(runs)
+    conds, values = conditions(runs), _values(runs)
     rows = []
     for row, base in _pairs(conds):
         for metric in stats.METRICS:
-            a = _values(runs, row["task"], row["condition"], metric)
-            b = _values(runs, row["task"], base, metric)
+            a = values[row["task"], row["condition"], metric]
+            b = values[row["task"], base, metric]
             rows.append(dict(task=row["task"], metric=metric, baseline=base,
                              condition=row["condition"], technique=row["technique"],
                              **_compare(a, b, rng, confidence)))
@@ -114,23 +116,23 @@ def full_success(runs: pd.DataFrame, alpha: float = 0.05) -> pd.DataFrame:
     > TAMER-only, on mean reward and end-run reward), each at ``alpha``, no correction.
     Empty when a task lacks either baseline.
     """
-    conds = conditions(runs)
+    conds, values = conditions(runs), _values(runs)
     rows = []
     for _, row in conds[~conds["technique"].isin(BASELINES)].iterrows():
         for s in matched_baselines(conds, row, "sarsa"):
             for t in matched_baselines(conds, row, "tamer"):
-                rows.append(_success_row(runs, row, s, t, alpha))
+                rows.append(_success_row(values, row, s, t, alpha))
     return pd.DataFrame(rows)
 
 
-def _success_row(runs: pd.DataFrame, row: pd.Series, sarsa: str, tamer: str,
-                 alpha: float) -> dict[str, object]:
+def _success_row(values: dict[tuple[str, str, str], np.ndarray], row: pd.Series, sarsa: str,
+                 tamer: str, alpha: float) -> dict[str, object]:
     out: dict[str, object] = dict(task=row["task"], condition=row["condition"],
                                   technique=row["technique"], sarsa=sarsa, tamer=tamer)
     for base_name, base in (("sarsa", sarsa), ("tamer", tamer)):
         for metric in stats.METRICS:
-            a = _values(runs, row["task"], row["condition"], metric)
-            b = _values(runs, row["task"], base, metric)
+            a = values[row["task"], row["condition"], metric]
+            b = values[row["task"], base, metric]
             out[f"p_{metric}_{base_name}"] = stats.welch(a, b, alternative="greater").p
     out["full_success"] = stats.intersection_union(
         [v for k, v in out.items() if k.startswith("p_")], alpha)

@@ -142,8 +142,8 @@ def _curve_panel(ax: Axes, curves: Curves, panel: Panel, zoom_out: bool = False,
     for cond in panel.conditions:
         c = s[s["condition"] == cond]
         style = curves.styles[cond]
-        label = cond[len(panel.title) + 1:] if panel.title and \
-            cond.startswith(panel.title + " ") else cond
+        tech = panel.title.split(",")[0]
+        label = cond[len(tech) + 1:] if tech and cond.startswith(tech + " ") else cond
         ax.plot(c["episode"], c["mean"], label=label, **style)
         ax.fill_between(c["episode"], c["low"], c["high"], color=style["color"], alpha=0.15,
                         lw=0)

@@ -463,7 +463,7 @@ def _sensitivity(doc: Doc, ctx: Context, task: str) -> None:
     mixed = runs["mode"].nunique() > 1
     series = runs["technique"] + (" (" + runs["mode"] + ")" if mixed else "")
     runs = runs.assign(series=series, facet=_facet(runs))
-    facets = [f for f in runs["facet"].unique() if f] or [""]
+    facets = sorted(f for f in runs["facet"].unique() if f) or [""]
     for param, kind in axes:
         swept = runs.groupby(["facet", "series"])[param].transform("nunique") > 1
         shown = runs[swept | runs["technique"].isin(claims.BASELINES)]
