@@ -217,7 +217,7 @@ def test_robustness_figure_is_drawn_for_the_shipped_robustness_study(robustness)
     src, out = robustness
     assert cli.main(["report", str(src), "--out", str(out)]) == 0
     assert (out / "figures" / "robust_trainer_mistake_mountain_car.png").is_file()
-    episodes, manifests = load_results([src])
+    episodes, manifests, _ = load_results([src])
     runs = context(episodes, manifests[0]).runs
     assert runs["trainer_mistake"].dtype == float  # numeric whatever the store's dtype
     assert claims.robustness_axes(runs) == ["trainer_mistake"]
@@ -257,7 +257,7 @@ def test_prior_learning_pairs_only_conditions_equal_but_for_the_window(simultane
     from tamerbench.report.render import context, load_results
 
     src, out = simultaneous
-    episodes, manifests = load_results([src])
+    episodes, manifests, _ = load_results([src])
     runs = context(episodes, manifests[0]).runs
     cs = runs.drop_duplicates("condition").set_index("condition")["cs"]
     pairs = claims.prior_pairs(runs)
@@ -272,12 +272,12 @@ def test_prior_learning_pairs_only_conditions_equal_but_for_the_window(simultane
 
 @pytest.mark.slow
 def test_trainer_diagnostics_match_the_run_files(simultaneous):
-    import pyarrow.parquet as pq
-
+    from tamerbench import results
     from tamerbench.report import stats
 
     src, out = simultaneous
-    frames = [pq.read_table(p).to_pandas() for p in sorted((src / "runs").glob("*.parquet"))]
+    loaded = results.load(src)
+    frames = [f for _, f in loaded.groupby("run_id")]
     cond = "control_sharing cs=2.0 train_start=21 train_episodes=12"
     mine = [f for f in frames if f["condition"].iloc[0] == cond]
     assert len(mine) == 2

@@ -15,6 +15,7 @@ import html
 import os
 import re
 import secrets
+import sys
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -610,16 +611,20 @@ def context(episodes: pd.DataFrame, manifest: Mapping[str, Any] | Sequence[Mappi
 
 def render(episodes: pd.DataFrame, manifest: Mapping[str, Any] | Sequence[Mapping[str, Any]],
            band: str = "ci", end_window: int | Mapping[str, int] | None = None,
-           alpha: float = 0.05, seed: int = 0) -> Doc:
+           alpha: float = 0.05, seed: int = 0, warnings: Sequence[str] = ()) -> Doc:
     """The report of the episode frame ``episodes`` as a :class:`Doc` (nothing written).
 
     ``manifest``: the study's manifest, or one per study when ``episodes`` holds several
     (column ``study``). ``end_window``: end-run window k (int, or task -> k; default 10 for
     mountain car, 5 for cart pole). ``seed`` seeds the display-only bootstraps.
+    ``warnings`` (from :func:`tamerbench.results.read`) open the report.
     """
     ctx = context(episodes, manifest, band, end_window, alpha, seed)
     doc = Doc()
     _header(doc, ctx)
+    if warnings:
+        doc.heading(2, "Warnings: read these first")
+        doc.bullets([f"WARNING: {w}" for w in warnings])
     _methods(doc, ctx)
     # Sections over every study go here, one call each: section(doc, ctx).
     for study in ctx.studies:
@@ -636,7 +641,7 @@ def build_report(episodes: pd.DataFrame,
                  **options: Any) -> Path:
     """Write ``out/report.md``, ``out/report.html`` and ``out/figures/*.png``; return ``out``.
 
-    ``options`` are those of :func:`render` (band, end_window, alpha, seed).
+    ``options`` are those of :func:`render` (band, end_window, alpha, seed, warnings).
     """
     out = Path(out)
     doc = render(episodes, manifest, **options)
@@ -650,29 +655,36 @@ def build_report(episodes: pd.DataFrame,
     return out
 
 
-def load_results(folders: Sequence[str | Path]) -> tuple[pd.DataFrame, list[dict[str, Any]]]:
-    """The episode frame of several results folders and their manifests, in that order.
+def load_results(folders: Sequence[str | Path], skip_bad: bool = False
+                 ) -> tuple[pd.DataFrame, list[dict[str, Any]], list[str]]:
+    """The episode frame of several results folders, their manifests and the warnings.
+
+    Each folder is read and verified by :func:`tamerbench.results.read`; its warnings are
+    prefixed with the folder when there are several.
 
     Raises:
-        UserError: a folder without run files or episodes, or two folders of one study.
+        UserError: a folder without results files or episodes, a file that fails
+            verification (unless ``skip_bad``), or two folders of one study.
     """
     from tamerbench import results
 
-    frames, manifests = [], []
+    frames, manifests, warnings = [], [], []
     for src in map(Path, folders):
         if not results.run_files(src):
-            raise UserError(f"no results in {src} (expected {src / 'runs'}/<run_id>.parquet)")
-        episodes, manifest = results.load(src), results.load_manifest(src)
-        if episodes.empty:
+            raise UserError(f"no results in {src} (expected {src / 'episodes'}/*.parquet)")
+        got = results.read(src, skip_bad=skip_bad)
+        if got.frame.empty:
             raise UserError(f"no episodes in the results of {src}")
-        frames.append(episodes)
-        manifests.append(manifest)
+        frames.append(got.frame)
+        manifests.append(got.manifest)
+        who = f"{src}: " if len(folders) > 1 else ""
+        warnings += [f"{who}{w}" for w in got.warnings]
     names = [str(m.get("study")) for m in manifests]
     dup = sorted({n for n in names if names.count(n) > 1})
     if dup:
         raise UserError(f"results of study {dup[0]} given twice; pass each study's folder once")
     frame = frames[0] if len(frames) == 1 else pd.concat(frames, ignore_index=True)
-    return frame, manifests
+    return frame, manifests, warnings
 
 
 def cli_report(args: argparse.Namespace) -> int:
@@ -680,10 +692,12 @@ def cli_report(args: argparse.Namespace) -> int:
     folders = args.results_dir if isinstance(args.results_dir, list) else [args.results_dir]
     if len(folders) > 1 and not args.out:
         raise UserError("a report of several results folders needs --out DIR")
-    episodes, manifests = load_results(folders)
+    episodes, manifests, warnings = load_results(folders, getattr(args, "skip_bad", False))
     name = manifests[0].get("study", Path(folders[0]).name)
     out = Path(args.out) if args.out else Path("reports") / str(name)
     build_report(episodes, manifests if len(manifests) > 1 else manifests[0], out,
-                 band=getattr(args, "band", "ci"))
+                 band=getattr(args, "band", "ci"), warnings=warnings)
+    for warning in warnings:
+        print(f"tamerbench report: warning: {warning}", file=sys.stderr)
     print(f"wrote {out / 'report.md'}, {out / 'report.html'} and {out / 'figures'}/")
     return 0
