@@ -184,17 +184,22 @@ def _strip(ax: Axes, values: np.ndarray, at: float, offset: float, color: object
 
 @_styled
 def scores(summary: pd.DataFrame, values: Mapping[tuple[str, str], np.ndarray],
-           conditions: pd.DataFrame, title: str, bounds: tuple[float, float] | None) -> Figure:
+           conditions: pd.DataFrame, title: str) -> Figure:
     """Per-run scores: per metric, one row per condition with its mean, interval and runs.
 
     ``summary``: ``stats.summarize(runs, by=["condition"])`` with ``low``/``high`` already
-    clipped to ``bounds`` by the caller; ``values``: (condition, metric) -> per-run values;
+    cut to the possible range by the caller; ``values``: (condition, metric) -> per-run values;
     ``conditions``: condition and technique, in display order.
     """
     n = len(conditions)
     fig = _figure(11.0, 0.24 * n + 1.3)
     axes = _axes(fig, 1, len(METRICS))[0]
     styles = line_styles(conditions)
+    techs = [t for t in conditions["technique"].unique() if t not in ("sarsa", "tamer")]
+    palette = dict(zip(techs, sns.color_palette("colorblind", len(techs)), strict=True))
+    for cond, tech in zip(conditions["condition"], conditions["technique"], strict=True):
+        if tech in palette:  # one colour per technique: rows of a technique read as a group
+            styles[cond]["color"] = palette[tech]
     rng = np.random.default_rng(0)  # jitter of the dots only
     for ax, (metric, label) in zip(axes, METRICS.items(), strict=True):
         s = summary[summary["metric"] == metric].set_index("condition")
@@ -208,8 +213,6 @@ def scores(summary: pd.DataFrame, values: Mapping[tuple[str, str], np.ndarray],
         ax.set_yticks(range(n), labels=list(conditions["condition"]))
         ax.set_ylim(n - 0.4, -0.6)
         ax.set(title=label, xlabel=f"{label} (mean and 95% CI; dots: runs)")
-        if bounds is not None:
-            ax.axvline(bounds[1], color="0.8", lw=0.8)
     for ax in axes[1:]:
         ax.tick_params(labelleft=False)
     fig.suptitle(title, fontsize=10)

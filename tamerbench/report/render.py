@@ -373,7 +373,7 @@ def _scores(doc: Doc, ctx: Context, task: str) -> None:
     cut = " (intervals cut to the possible return range)" if bounds else ""
     doc.figure(_slug("scores", ctx.prefix.rstrip(", "), task) + ".png",
                figures.to_png(figures.scores(summ, values, conds[["condition", "technique"]],
-                                             title, bounds)),
+                                             title)),
                f"{title}: mean and 95% CI per condition{cut}, each dot one run")
 
 
