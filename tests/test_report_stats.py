@@ -82,6 +82,18 @@ def test_welch_one_sided_halves_the_p_value():
     assert stats.welch(A, B, alternative="greater").p == pytest.approx(1 - two.p / 2)
 
 
+@pytest.mark.parametrize("alternative", ["two-sided", "greater"])
+def test_welch_equals_scipy(alternative):
+    rng = np.random.default_rng(4)
+    for n1, n2 in ((2, 3), (5, 5), (40, 12)):
+        a, b = rng.normal(0, 1, n1), rng.normal(0.5, 2, n2)
+        res = sps.ttest_ind(a, b, equal_var=False, alternative=alternative)
+        ci = res.confidence_interval(0.9)
+        w = stats.welch(a, b, alternative=alternative, confidence=0.9)
+        assert (w.t, w.df, w.p, w.low, w.high) == pytest.approx(
+            (res.statistic, res.df, res.pvalue, ci.low, ci.high), rel=1e-10)
+
+
 def test_welch_degenerate_samples_give_nan():
     w = stats.welch([1.0, 1.0, 1.0], [1.0, 1.0, 1.0])
     assert np.isnan(w.p) and np.isnan(w.low)

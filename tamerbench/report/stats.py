@@ -264,6 +264,11 @@ def welch(a: Sequence[float], b: Sequence[float], alternative: str = "two-sided"
     Degenerate samples (n < 2 or zero variance in both) give NaN statistics.
     """
     a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    if alternative in ("two-sided", "greater") and min(a.size, b.size) >= 2:
+        va, vb = a.var(ddof=1) / a.size, b.var(ddof=1) / b.size
+        if va + vb > 0:  # the usual case, computed directly (scipy's wrapper is slow)
+            return _welch_direct(float(a.mean() - b.mean()), va, vb, a.size, b.size,
+                                 alternative, confidence)
     with np.errstate(all="ignore"), warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         res = stats.ttest_ind(a, b, equal_var=False, alternative=alternative)
@@ -271,6 +276,22 @@ def welch(a: Sequence[float], b: Sequence[float], alternative: str = "two-sided"
     t, p = float(res.statistic), float(res.pvalue)
     low, high = (np.nan, np.nan) if np.isnan(t) else (float(ci.low), float(ci.high))
     return Welch(float(a.mean() - b.mean()), low, high, t, float(res.df), p)
+
+
+def _welch_direct(diff: float, va: float, vb: float, na: int, nb: int, alternative: str,
+                  confidence: float) -> Welch:
+    """Welch's statistic, Welch-Satterthwaite df, p and CI from the squared standard errors."""
+    se = np.sqrt(va + vb)
+    df = (va + vb) ** 2 / (va ** 2 / (na - 1) + vb ** 2 / (nb - 1))
+    t = diff / se
+    if alternative == "greater":
+        p = float(stats.t.sf(t, df))
+        low, high = diff - float(stats.t.ppf(confidence, df)) * se, np.inf
+    else:
+        p = float(2 * stats.t.sf(abs(t), df))
+        q = float(stats.t.ppf(0.5 + confidence / 2, df))
+        low, high = diff - q * se, diff + q * se
+    return Welch(diff, float(low), float(high), float(t), float(df), p)
 
 
 def hedges_g(a: Sequence[float], b: Sequence[float]) -> float:
