@@ -322,12 +322,15 @@ def a12_bootstrap(a: Sequence[float], b: Sequence[float], rng: np.random.Generat
     wins = (a[:, None] > b[None, :]) + 0.5 * (a[:, None] == b[None, :])
     ia = rng.integers(0, n1, size=(n_resamples, n1))
     ib = rng.integers(0, n2, size=(n_resamples, n2))
-    rows = np.arange(n_resamples)[:, None]
-    ca = np.zeros((n_resamples, n1))
-    cb = np.zeros((n_resamples, n2))
-    np.add.at(ca, (rows, ia), 1.0)
-    np.add.at(cb, (rows, ib), 1.0)
+    ca, cb = _counts(ia, n1), _counts(ib, n2)
     return ((ca @ wins) * cb).sum(axis=1) / (n1 * n2)
+
+
+def _counts(idx: np.ndarray, n: int) -> np.ndarray:
+    """Per row of resampled indices ``idx`` (resamples x n), how often each index is drawn."""
+    rows = np.arange(idx.shape[0])[:, None] * n
+    return np.bincount((rows + idx).ravel(), minlength=idx.shape[0] * n).reshape(-1, n) \
+        .astype(float)
 
 
 def a12_bootstrap_ci(a: Sequence[float], b: Sequence[float], rng: np.random.Generator,
