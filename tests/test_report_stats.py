@@ -256,3 +256,35 @@ def test_tamer_baseline_is_the_same_hhat():
         "hhat_path": ["h1.model", "h2.model", "h1.model"],
     })
     assert matched_baselines(conds, conds.iloc[2], "tamer") == ["tamer H1"]
+
+
+def _diag_run(run_id, cond, mode, n, training, **extra):
+    return pd.DataFrame(dict(
+        run_id=run_id, condition=cond, mode=mode, trainer="typical", episode=np.arange(1, n + 1),
+        training=training, feedback_events=[4] * n, presses=[6] * n,
+        active_seconds=[1.5] * n, credit_accuracy=[0.5] * n,
+        oracle_agreement=np.linspace(0.2, 0.8, n), train_episodes=2, **extra))
+
+
+def test_trainer_diagnostics_by_hand_simultaneous_and_sequential_phase1():
+    sim = pd.concat([_diag_run("s1", "sim", "simultaneous", 4, [True, True, False, False]),
+                     _diag_run("s2", "sim", "simultaneous", 4, [True, False, False, False])])
+    sim.loc[~sim["training"], ["feedback_events", "presses", "active_seconds"]] = 0
+    p1 = dict(phase1_feedback_events=10, phase1_presses=14, phase1_active_seconds=3.0,
+              phase1_credit_accuracy=0.75)
+    seq = _diag_run("q1", "seq", "sequential", 3, [False] * 3, **p1)
+    seq[["feedback_events", "presses", "active_seconds"]] = 0
+    table = stats.trainer_diagnostics(pd.concat([sim, seq])).set_index("condition")
+    # simultaneous: 4 events per training episode in both runs; 3 s and 1.5 s of training
+    assert table.loc["sim", "feedback events / training episode"] == "4"
+    assert table.loc["sim", "trainer seconds (simulated)"] == "2.25 [1.5, 3]"
+    assert table.loc["sim", "oracle agreement at the end"] == "0.8"
+    assert table.loc["sim", "recorded training episodes"] == 1
+    # sequential: phase 1 of 2 episodes, 10 events and 14 presses in all
+    assert table.loc["seq", "feedback events / training episode"] == "5"
+    assert table.loc["seq", "presses / training episode"] == "7"
+    assert table.loc["seq", "trainer seconds (simulated)"] == "3"
+    assert table.loc["seq", "credit accuracy"] == "0.75"
+    assert table.loc["seq", "recorded training episodes"] == 2
+    without = stats.trainer_diagnostics(pd.concat([sim, seq.drop(columns=list(p1))]))
+    assert without.set_index("condition").loc["seq", "recorded training episodes"] == 0

@@ -539,9 +539,13 @@ def _diagnostics(doc: Doc, ctx: Context) -> None:
              "of the run."]
     if len(seq) and (table.loc[table["mode"] == "sequential", "recorded training episodes"]
                      == 0).any():
-        notes.append("Sequential runs: these results do not record the phase-1 (training) "
-                     "episodes, so their feedback counts, presses and seconds are not "
-                     "available; the agreement is that of Ĥ after phase 1.")
+        notes.append("Sequential runs: these results do not record phase 1 (the training "
+                     "before the counted run), so their feedback counts, presses and seconds "
+                     "are not available; the agreement is that of Ĥ after phase 1.")
+    elif len(seq):
+        notes.append("Sequential runs: the training figures are those of phase 1 (the "
+                     "training before the counted run, not counted in the rewards); the "
+                     "agreement is that of Ĥ after phase 1, frozen for the counted run.")
     doc.para(" ".join(notes))
     doc.table(table.astype(str).replace({"nan": "n/a"}), "trainer diagnostics")
 

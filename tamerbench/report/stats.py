@@ -162,8 +162,9 @@ DIAGNOSTICS = ("feedback_events", "presses", "active_seconds", "credit_accuracy"
 def trainer_diagnostics(episodes: pd.DataFrame) -> pd.DataFrame:
     """Per condition with a trainer: what the trainer did and how good Ĥ became.
 
-    Input: the episode frame (every recorded episode, also sequential phase-1 episodes
-    when recorded with ``training`` set). Per run: training episodes recorded, feedback
+    Input: the episode frame. Sequential runs' training is phase 1, taken from the
+    per-run ``phase1_*`` columns when the results have them (else from rows with
+    ``training`` set, if any). Per run: training episodes recorded, feedback
     events and presses per training episode, simulated seconds the trainer was active
     (sum), credit accuracy (mean over episodes where it is defined) and ``oracle_agreement``
     of the run's last episode. Per condition: runs and, per quantity, the mean over runs
@@ -189,6 +190,8 @@ def trainer_diagnostics(episodes: pd.DataFrame) -> pd.DataFrame:
     per_run["trainer seconds (simulated)"] = g["active_seconds"].sum()
     per_run["credit accuracy"] = g["credit_accuracy"].mean()
     per_run["oracle agreement at the end"] = g["oracle_agreement"].last()
+    if set(PHASE1) <= set(ep.columns) and "train_episodes" in ep.columns:
+        _phase1(per_run, g[[*PHASE1, "train_episodes"]].first())
     rows = []
     for cond, grp in per_run.groupby("condition", sort=True):
         row: dict[str, object] = {"condition": cond, "mode": grp["mode"].iloc[0],
@@ -198,6 +201,23 @@ def trainer_diagnostics(episodes: pd.DataFrame) -> pd.DataFrame:
         row["recorded training episodes"] = int(grp["recorded training episodes"].min())
         rows.append(row)
     return pd.DataFrame(rows)
+
+
+PHASE1 = ("phase1_feedback_events", "phase1_presses", "phase1_active_seconds",
+          "phase1_credit_accuracy")
+"""Per-run totals of a sequential run's phase 1 (one value per run, on every row)."""
+
+
+def _phase1(per_run: pd.DataFrame, p1: pd.DataFrame) -> None:
+    """Fill sequential runs' training figures from their phase-1 totals (paper §3)."""
+    seq = (per_run["mode"] == "sequential") & (p1["train_episodes"] > 0)
+    n = p1["train_episodes"].where(seq)
+    per_run.loc[seq, "recorded training episodes"] = n[seq]
+    per_run.loc[seq, "feedback events / training episode"] = \
+        (p1["phase1_feedback_events"] / n)[seq]
+    per_run.loc[seq, "presses / training episode"] = (p1["phase1_presses"] / n)[seq]
+    per_run.loc[seq, "trainer seconds (simulated)"] = p1["phase1_active_seconds"][seq]
+    per_run.loc[seq, "credit accuracy"] = p1["phase1_credit_accuracy"][seq]
 
 
 def _spread(x: np.ndarray) -> str:
