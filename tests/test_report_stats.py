@@ -82,6 +82,18 @@ def test_welch_one_sided_halves_the_p_value():
     assert stats.welch(A, B, alternative="greater").p == pytest.approx(1 - two.p / 2)
 
 
+@pytest.mark.parametrize("alternative", ["two-sided", "greater"])
+def test_welch_equals_scipy(alternative):
+    rng = np.random.default_rng(4)
+    for n1, n2 in ((2, 3), (5, 5), (40, 12)):
+        a, b = rng.normal(0, 1, n1), rng.normal(0.5, 2, n2)
+        res = sps.ttest_ind(a, b, equal_var=False, alternative=alternative)
+        ci = res.confidence_interval(0.9)
+        w = stats.welch(a, b, alternative=alternative, confidence=0.9)
+        assert (w.t, w.df, w.p, w.low, w.high) == pytest.approx(
+            (res.statistic, res.df, res.pvalue, ci.low, ci.high), rel=1e-10)
+
+
 def test_welch_degenerate_samples_give_nan():
     w = stats.welch([1.0, 1.0, 1.0], [1.0, 1.0, 1.0])
     assert np.isnan(w.p) and np.isnan(w.low)
@@ -109,6 +121,17 @@ def test_a12_bootstrap_uses_the_generator():
     assert ci1 == stats.a12_bootstrap_ci(a, b, np.random.default_rng(1), n_resamples=99)
     assert ci1 != stats.a12_bootstrap_ci(a, b, np.random.default_rng(2), n_resamples=99)
     assert 0.0 <= ci1[0] <= stats.a12(a, b) <= ci1[1] <= 1.0
+
+
+def test_vectorised_a12_bootstrap_equals_a12_of_each_resample():
+    a, b = np.array([1.0, 2.0, 2.0, 5.0, 7.0]), np.array([2.0, 3.0, 4.0, 4.0])
+    draws = stats.a12_bootstrap(a, b, np.random.default_rng(3), n_resamples=50)
+    rng = np.random.default_rng(3)  # the same index draws: a's block, then b's
+    ia, ib = rng.integers(0, 5, size=(50, 5)), rng.integers(0, 4, size=(50, 4))
+    expected = [stats.a12(a[i], b[j]) for i, j in zip(ia, ib, strict=True)]
+    assert draws == pytest.approx(expected, abs=1e-12)
+    low, high = stats.a12_bootstrap_ci(a, b, np.random.default_rng(3), n_resamples=50)
+    assert (low, high) == pytest.approx(tuple(np.quantile(expected, [0.025, 0.975])))
 
 
 def test_brunner_munzel_identical_groups_and_complete_separation():
@@ -233,3 +256,35 @@ def test_tamer_baseline_is_the_same_hhat():
         "hhat_path": ["h1.model", "h2.model", "h1.model"],
     })
     assert matched_baselines(conds, conds.iloc[2], "tamer") == ["tamer H1"]
+
+
+def _diag_run(run_id, cond, mode, n, training, **extra):
+    return pd.DataFrame(dict(
+        run_id=run_id, condition=cond, mode=mode, trainer="typical", episode=np.arange(1, n + 1),
+        training=training, feedback_events=[4] * n, presses=[6] * n,
+        active_seconds=[1.5] * n, credit_accuracy=[0.5] * n,
+        oracle_agreement=np.linspace(0.2, 0.8, n), train_episodes=2, **extra))
+
+
+def test_trainer_diagnostics_by_hand_simultaneous_and_sequential_phase1():
+    sim = pd.concat([_diag_run("s1", "sim", "simultaneous", 4, [True, True, False, False]),
+                     _diag_run("s2", "sim", "simultaneous", 4, [True, False, False, False])])
+    sim.loc[~sim["training"], ["feedback_events", "presses", "active_seconds"]] = 0
+    p1 = dict(phase1_feedback_events=10, phase1_presses=14, phase1_active_seconds=3.0,
+              phase1_credit_accuracy=0.75)
+    seq = _diag_run("q1", "seq", "sequential", 3, [False] * 3, **p1)
+    seq[["feedback_events", "presses", "active_seconds"]] = 0
+    table = stats.trainer_diagnostics(pd.concat([sim, seq])).set_index("condition")
+    # simultaneous: 4 events per training episode in both runs; 3 s and 1.5 s of training
+    assert table.loc["sim", "feedback events / training episode"] == "4"
+    assert table.loc["sim", "trainer seconds (simulated)"] == "2.25 [1.5, 3]"
+    assert table.loc["sim", "oracle agreement at the end"] == "0.8"
+    assert table.loc["sim", "recorded training episodes"] == 1
+    # sequential: phase 1 of 2 episodes, 10 events and 14 presses in all
+    assert table.loc["seq", "feedback events / training episode"] == "5"
+    assert table.loc["seq", "presses / training episode"] == "7"
+    assert table.loc["seq", "trainer seconds (simulated)"] == "3"
+    assert table.loc["seq", "credit accuracy"] == "0.75"
+    assert table.loc["seq", "recorded training episodes"] == 2
+    without = stats.trainer_diagnostics(pd.concat([sim, seq.drop(columns=list(p1))]))
+    assert without.set_index("condition").loc["seq", "recorded training episodes"] == 0
