@@ -1,4 +1,4 @@
-"""The ``tamerbench`` command: run | validate | report | oracle | bench.
+"""The ``tamerbench`` command: run | validate | report | oracle | bench | calibrate.
 
 Exit codes: 0 success, 2 bad input (one-line reason on stderr), 1 any other failure.
 Each subcommand's work lives in its own module; this file only parses arguments.
@@ -64,11 +64,23 @@ def _add_bench(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(handler="tamerbench.bench:cli_bench")
 
 
+def _add_calibrate(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("calibrate", help="fit trainer presets to the original human data",
+                       description="Measure the original human models and fit the calibrated "
+                       "trainer presets (docs/calibration.md).")
+    p.add_argument("--out", default="reports/calibration", help="report folder")
+    p.add_argument("--runs", type=int, default=8, help="runs per measured point (default 8)")
+    p.add_argument("--human-dir", default=None,
+                   help="folder of H1-100.model etc. (default: ../shared/data/knox-mc-hhat)")
+    p.set_defaults(handler="tamerbench.trainers.calibration:cli_calibrate")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``tamerbench`` command."""
     parser = argparse.ArgumentParser(prog="tamerbench", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
-    for add in (_add_run, _add_validate, _add_report, _add_oracle, _add_bench):
+    for add in (_add_run, _add_validate, _add_report, _add_oracle, _add_bench,
+                _add_calibrate):
         add(sub)
     return parser
 

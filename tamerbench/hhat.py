@@ -152,6 +152,7 @@ class KnnModel(NamedTuple):
         heap_i: Work area: the heap's sample indices.
         stack: Work area: (depth, 3) node, first and end position of pending subtrees.
         query: Work area: the normalised query state. Not thread safe; one model per run.
+        k: Neighbours per query (0: max(1, floor(sqrt(count)))); never more than the samples.
     """
 
     points: np.ndarray
@@ -171,14 +172,18 @@ class KnnModel(NamedTuple):
     heap_i: np.ndarray
     stack: np.ndarray
     query: np.ndarray
+    k: int
 
 
 def make_knn(n_actions: int, low: np.ndarray, high: np.ndarray, capacity: int,
-             leaf_size: int = 16, min_tail: int = 32) -> KnnModel:
+             leaf_size: int = 16, min_tail: int = 32, k: int = 0) -> KnnModel:
     """An empty k-NN H-hat for states within ``[low, high]`` and ``capacity`` samples per action.
 
     ``capacity = 0`` gives a valid empty model (it predicts 0.0), for runs that do not use one.
+    ``k`` is the number of neighbours (0: max(1, floor(sqrt(N))) of the N samples).
     """
+    if k < 0:
+        raise ValueError(f"k-NN k must be >= 0 (0: floor(sqrt(N))), got {k}")
     low = np.asarray(low, dtype=np.float64)
     high = np.asarray(high, dtype=np.float64)
     if low.shape != high.shape or low.ndim != 1 or not np.all(high > low):
@@ -190,7 +195,7 @@ def make_knn(n_actions: int, low: np.ndarray, high: np.ndarray, capacity: int,
     depth = 0
     while -(-capacity // 2**depth) > leaf_size:
         depth += 1
-    k_max = max(1, math.isqrt(capacity))
+    k_max = max(1, math.isqrt(capacity), k)
     n_nodes = 2 ** (depth + 1)
     return KnnModel(np.zeros((n_actions, capacity, dim)), np.zeros((n_actions, capacity)),
                     np.zeros(n_actions, np.int64), np.zeros(n_actions, np.int64),
@@ -199,7 +204,7 @@ def make_knn(n_actions: int, low: np.ndarray, high: np.ndarray, capacity: int,
                     np.zeros((n_actions, n_nodes, dim)), np.zeros((n_actions, n_nodes, dim)),
                     low, high, int(leaf_size), int(min_tail), np.zeros(k_max),
                     np.zeros(k_max, np.int64), np.zeros((depth + 3, 3), np.int64),
-                    np.zeros(dim))
+                    np.zeros(dim), int(k))
 
 
 @kernel
@@ -280,7 +285,7 @@ def _search(m: KnnModel, a: int) -> int:
     n = m.count[a]
     if n == 0:
         return 0
-    k = knn_k(n)
+    k = knn_k(n) if m.k <= 0 else min(m.k, n)
     size = _scan_tail(m.points[a], m.n_tree[a], n, m.query, m.heap_d, m.heap_i, 0, k)
     if m.n_tree[a] > 0:
         size = _tree_search(m.points[a], m.order[a], m.split_dim[a], m.split_val[a],

@@ -57,7 +57,7 @@ from tamerbench.sarsa import (
     td_update,
     zero_other_traces,
 )
-from tamerbench.spec import MODES, RunSpec, resolve
+from tamerbench.spec import MODES, NORMALISATIONS, RunSpec, resolve
 from tamerbench.tasks import TASK_CODES, VARIANT_CODES, env_reset, env_step, task_info
 from tamerbench.trainers.build import make_trainer
 from tamerbench.trainers.core import Trainer
@@ -77,8 +77,6 @@ from tamerbench.trainers.events import (
     trainer_preset,
 )
 
-#: Normalised feature range per task (REFERENCE.md §Features: [-1, 1] for mountain car).
-FEATURE_RANGE = {"mountain_car": (-1.0, 1.0), "cart_pole": (0.0, 1.0)}
 #: Bias feature of Ĥ's linear model (the layout of the original human models).
 HHAT_BIAS = 0.1
 #: States of the fixed sample on which argmax Ĥ is compared with the oracle's greedy action.
@@ -529,19 +527,21 @@ def _oracle_agreement(cfg: LoopConfig, hu: Human) -> float:
 # ----------------------------------------------------------------------------- Python side
 
 
-def _grid(spec: RunSpec, n: int, rel_width: float, bias: float) -> RBF:
-    return _task_grid(spec.task, n, rel_width, bias, spec.sarsa.cutoff)
+def _grid(spec: RunSpec, n: int, rel_width: float, bias: float, normalise: str) -> RBF:
+    return _task_grid(spec.task, n, rel_width, bias, spec.sarsa.cutoff, normalise)
 
 
-def _task_grid(task: str, n: int, rel_width: float, bias: float, cutoff: float) -> RBF:
+def _task_grid(task: str, n: int, rel_width: float, bias: float, cutoff: float,
+               normalise: str) -> RBF:
     info = task_info(task)
-    lo, hi = FEATURE_RANGE[task]
+    lo, hi = NORMALISATIONS[normalise]
     return make_rbf(info.low, info.high, n, rel_width, bias, lo, hi, cutoff)
 
 
 def q_grid(spec: RunSpec) -> RBF:
     """The SARSA feature grid of a (resolved) spec."""
-    return _grid(spec, spec.sarsa.rbf_per_dim, spec.sarsa.rel_width, spec.sarsa.bias)
+    return _grid(spec, spec.sarsa.rbf_per_dim, spec.sarsa.rel_width, spec.sarsa.bias,
+                 spec.sarsa.normalise)
 
 
 def uses_hhat(spec: RunSpec) -> bool:
@@ -555,8 +555,9 @@ def has_phase1(spec: RunSpec) -> bool:
             and spec.train_episodes > 0)
 
 
-def _same_grid(spec: RunSpec, n: int, rel_width: float) -> bool:
-    return (n, rel_width) == (spec.sarsa.rbf_per_dim, spec.sarsa.rel_width)
+def _same_grid(spec: RunSpec, n: int, rel_width: float, normalise: str) -> bool:
+    s = spec.sarsa
+    return (n, rel_width, normalise) == (s.rbf_per_dim, s.rel_width, s.normalise)
 
 
 def _loop_config(spec: RunSpec) -> LoopConfig:
@@ -581,8 +582,8 @@ def _loop_config(spec: RunSpec) -> LoopConfig:
         int(spec.train_start) - 1, int(spec.train_episodes) if (sim or has_phase1(spec)) else 0,
         trainer, f(el.a), f(el.step_decay), f(el.episode_decay),
         spec.technique == "control_sharing",
-        _same_grid(spec, spec.hhat.rbf_per_dim, spec.hhat.rel_width),
-        _same_grid(spec, el.rbf_per_dim, el.rel_width),
+        _same_grid(spec, spec.hhat.rbf_per_dim, spec.hhat.rel_width, spec.hhat.normalise),
+        _same_grid(spec, el.rbf_per_dim, el.rel_width, el.normalise),
     )
 
 
@@ -619,7 +620,7 @@ def _make_human(spec: RunSpec, cfg: LoopConfig, rbf_h: RBF, rbf_e: RBF) -> Human
     sample, ref = _agreement_sample(spec.task, spec.variant) if uses_hhat(spec) else _NO_SAMPLE
     e_size = rbf_e.n_state if cfg.elig_state_only else cfg.n_actions * rbf_e.block
     model = Model(rbf_h, _hhat_weights(spec, rbf_h, cfg.n_actions),
-                  hhat.make_knn(cfg.n_actions, info.low, info.high, n_train))
+                  hhat.make_knn(cfg.n_actions, info.low, info.high, n_train, k=spec.hhat.k))
     buf = make_credit_buffer(credit, info.obs_dim)
     slots = buf.t_start.shape[0]
     m = rbf_h.max_active if cfg.hhat_kind == hhat.LINEAR else 1  # Ĥ features per pending step
@@ -644,13 +645,14 @@ def _sample_features(spec: RunSpec, n_states: int,
         return np.zeros(n_states + 1, np.int64), np.zeros(1, np.int64), np.zeros(1)
     h = spec.hhat
     return _sample_features_cached(spec.task, spec.variant, h.rbf_per_dim, h.rel_width,
-                                   spec.sarsa.cutoff)
+                                   spec.sarsa.cutoff, h.normalise)
 
 
 @functools.lru_cache(maxsize=16)
 def _sample_features_cached(task: str, variant: str, n: int, rel_width: float,
-                            cutoff: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    rbf = _task_grid(task, n, rel_width, HHAT_BIAS, cutoff)
+                            cutoff: float, normalise: str
+                            ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    rbf = _task_grid(task, n, rel_width, HHAT_BIAS, cutoff, normalise)
     return rbf_rows(rbf, _agreement_sample(task, variant)[0])
 
 
@@ -694,8 +696,10 @@ def run(spec: RunSpec) -> dict[str, np.ndarray]:
     spec = resolve(spec)
     cfg = _loop_config(spec)
     rbf = q_grid(spec)
-    rbf_h = _grid(spec, spec.hhat.rbf_per_dim, spec.hhat.rel_width, HHAT_BIAS)
-    rbf_e = _grid(spec, spec.eligibility.rbf_per_dim, spec.eligibility.rel_width, 0.0)
+    rbf_h = _grid(spec, spec.hhat.rbf_per_dim, spec.hhat.rel_width, HHAT_BIAS,
+                  spec.hhat.normalise)
+    rbf_e = _grid(spec, spec.eligibility.rbf_per_dim, spec.eligibility.rel_width, 0.0,
+                  spec.eligibility.normalise)
     lr = make_learner(initial_weights(spec, rbf, cfg.n_actions), cfg.gamma * spec.sarsa.lam)
     hu = _make_human(spec, cfg, rbf_h, rbf_e)
     cur, nxt = (_make_work(spec, rbf, rbf_h, rbf_e, cfg.n_actions) for _ in range(2))

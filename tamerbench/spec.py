@@ -44,6 +44,10 @@ TECHNIQUES = (
     "control_sharing",
 )
 MODES = ("sequential", "simultaneous")
+NORMALISATIONS = {"symmetric": (-1.0, 1.0), "unit": (0.0, 1.0)}
+"""RBF grid normalisations: each state dimension mapped from its bounds to this interval
+(Knox's convention: [-1, 1] on the path of the mountain-car human models, [0, 1] the
+feature generator's default)."""
 
 
 @dataclass(frozen=True)
@@ -69,6 +73,8 @@ class SarsaParams:
             the previous action, the bias weight starts at ``init_weight`` (else 0), and the
             step cap ends the episode as terminal.
         cutoff: Gaussian kernels whose value is below this are treated as zero.
+        normalise: "symmetric" (state mapped to [-1, 1]) or "unit" ([0, 1]) before the RBFs
+            (task default if unset: mountain car symmetric, cart pole unit).
     """
 
     alpha: float | None = None
@@ -84,6 +90,7 @@ class SarsaParams:
     zero_other_traces: bool = False
     knox: bool = False
     cutoff: float = 1e-6
+    normalise: str | None = field(default=None, metadata={"choices": tuple(NORMALISATIONS)})
 
 
 @dataclass(frozen=True)
@@ -98,6 +105,8 @@ class HhatParams:
         path: JSON weight file for ``kind = "fixed"`` (relative to the study file).
         rbf_per_dim: RBF means per dimension of the linear model (task default if unset).
         rel_width: relWidth of the linear model's RBFs (task default if unset).
+        k: Neighbours of the k-NN model (0: max(1, floor(sqrt(N))) of the N samples).
+        normalise: Normalisation of the linear model's RBF grid (as ``sarsa.normalise``).
     """
 
     kind: str = "linear"
@@ -106,6 +115,8 @@ class HhatParams:
     path: str = ""
     rbf_per_dim: int | None = None
     rel_width: float | None = None
+    k: int = field(default=0, metadata={"range": Interval(0)})
+    normalise: str | None = field(default=None, metadata={"choices": tuple(NORMALISATIONS)})
 
 
 @dataclass(frozen=True)
@@ -183,6 +194,12 @@ class TrainerParams:
             on the simulated clock (0: always on).
         duty_off: Off part of the duty cycle (seconds).
         log: Reward log to replay (preset "replay"): CSV or JSONL, relative to the study file.
+        habituation: Policy-dependent feedback (MacGlashan et al. 2017): an approval is
+            withheld with probability habituation * (share of approvals among the recent
+            judgements); 0 is off.
+        habit_memory: Judgements over which that share is a moving average (rate 1/memory).
+        budget_presses: Most button presses in a run (0: no limit); the trainer is then silent.
+        budget_seconds: Most simulated seconds of active training in a run (0: no limit).
     """
 
     preset: str = "none"
@@ -216,6 +233,10 @@ class TrainerParams:
     duty_on: float | None = _ranged(NON_NEGATIVE)
     duty_off: float | None = _ranged(NON_NEGATIVE)
     log: str | None = None
+    habituation: float | None = _ranged(PROBABILITY)
+    habit_memory: float | None = _ranged(Interval(1))
+    budget_presses: int | None = _ranged(NON_NEGATIVE)
+    budget_seconds: float | None = _ranged(NON_NEGATIVE)
 
 
 @dataclass(frozen=True)
@@ -228,6 +249,7 @@ class EligibilityParams:
         episode_decay: Extra decay of e at the end of every episode.
         rbf_per_dim: RBF means per dimension of the module's features (task default if unset).
         rel_width: relWidth of the module's features (task default if unset).
+        normalise: Normalisation of the module's RBF grid (as ``sarsa.normalise``).
     """
 
     a: float = 0.2
@@ -235,6 +257,7 @@ class EligibilityParams:
     episode_decay: float | None = None
     rbf_per_dim: int | None = None
     rel_width: float | None = None
+    normalise: str | None = field(default=None, metadata={"choices": tuple(NORMALISATIONS)})
 
 
 @dataclass(frozen=True)
@@ -327,16 +350,18 @@ def _digest_of(path: str, mtime_ns: int, size: int) -> str:
 TASK_DEFAULTS: dict[str, dict[str, Any]] = {
     "mountain_car": {
         "sarsa": dict(alpha=0.15, lam=0.84, gamma=1.0, epsilon=0.00625, epsilon_decay=0.99,
-                      init_weight=-10.0, rbf_per_dim=40, rel_width=0.08),
-        "hhat": dict(rbf_per_dim=40, rel_width=0.08),
-        "eligibility": dict(step_decay=0.9998, episode_decay=1.0, rbf_per_dim=40, rel_width=0.08),
+                      init_weight=-10.0, rbf_per_dim=40, rel_width=0.08, normalise="symmetric"),
+        "hhat": dict(rbf_per_dim=40, rel_width=0.08, normalise="symmetric"),
+        "eligibility": dict(step_decay=0.9998, episode_decay=1.0, rbf_per_dim=40, rel_width=0.08,
+                            normalise="symmetric"),
         "beta_decay": 0.98,
     },
     "cart_pole": {
         "sarsa": dict(alpha=0.05, lam=0.86, gamma=0.999, epsilon=0.085, epsilon_decay=0.9995,
-                      init_weight=0.0, rbf_per_dim=8, rel_width=0.13),
-        "hhat": dict(rbf_per_dim=8, rel_width=0.13),
-        "eligibility": dict(step_decay=0.99996, episode_decay=0.98, rbf_per_dim=8, rel_width=0.13),
+                      init_weight=0.0, rbf_per_dim=8, rel_width=0.13, normalise="unit"),
+        "hhat": dict(rbf_per_dim=8, rel_width=0.13, normalise="unit"),
+        "eligibility": dict(step_decay=0.99996, episode_decay=0.98, rbf_per_dim=8, rel_width=0.13,
+                            normalise="unit"),
         "beta_decay": 0.97,
     },
 }

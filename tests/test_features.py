@@ -72,3 +72,23 @@ def test_state_action_layout_with_bias():
     phi = np.append(rbf_dense(rbf, s), 0.1)
     expected = [w[a * rbf.block:(a + 1) * rbf.block] @ phi for a in range(3)]
     np.testing.assert_allclose(q, expected, atol=1e-5)
+
+
+def test_unit_normalisation_at_rel_width_r_equals_symmetric_at_2r():
+    """``sarsa.normalise``: [0, 1] at relWidth r gives the same features as [-1, 1] at 2r
+    (the distances halve and Knox's w halves twice over)."""
+    from tamerbench.run import q_grid
+    from tamerbench.spec import RunSpec, SarsaParams, resolve
+
+    unit = q_grid(resolve(RunSpec(sarsa=SarsaParams(normalise="unit", rbf_per_dim=34,
+                                                    rel_width=0.062))))
+    sym = q_grid(resolve(RunSpec(sarsa=SarsaParams(rbf_per_dim=34, rel_width=0.124))))
+    assert (unit.lo, unit.hi, sym.lo, sym.hi) == (0.0, 1.0, -1.0, 1.0)
+    default = resolve(RunSpec())
+    assert default.sarsa.normalise == "symmetric"
+    assert resolve(RunSpec(task="cart_pole")).sarsa.normalise == "unit"
+    rng = np.random.default_rng(3)
+    states = np.column_stack([rng.uniform(-1.2, 0.6, 50), rng.uniform(-0.07, 0.07, 50)])
+    for s in states:
+        np.testing.assert_allclose(rbf_dense(unit, s), rbf_dense(sym, s), rtol=1e-12,
+                                   atol=1e-15)

@@ -22,8 +22,9 @@ needs_data = pytest.mark.skipif(
 # ------------------------------------------------------------------ brute-force reference
 
 
-def brute_knn(points, labels, query, low, high):
-    """Plain reference: k = max(1, floor(sqrt(N))) nearest by stable sort; mean label."""
+def brute_knn(points, labels, query, low, high, k_fixed=0):
+    """Plain reference: k = max(1, floor(sqrt(N))) (or ``k_fixed``, at most N) nearest by
+    stable sort; mean label."""
     points = np.asarray(points, dtype=float).reshape(-1, len(low))
     n = len(points)
     if n == 0:
@@ -33,7 +34,7 @@ def brute_knn(points, labels, query, low, high):
     d2 = np.zeros(n)
     for j in range(len(low)):  # summed in dimension order, as documented
         d2 += (p[:, j] - q[j]) ** 2
-    k = max(1, int(np.floor(np.sqrt(n))))
+    k = max(1, int(np.floor(np.sqrt(n)))) if k_fixed <= 0 else min(k_fixed, n)
     chosen = np.sort(np.argsort(d2, kind="stable")[:k])
     total = 0.0
     for i in chosen:  # insertion order, sequential
@@ -58,7 +59,7 @@ def check_against_brute(model, per, queries):
     for q in queries:
         hhat.knn_predict(model, q, out)
         for a in range(n_actions):
-            want, chosen = brute_knn(*per[a], q, model.low, model.high)
+            want, chosen = brute_knn(*per[a], q, model.low, model.high, model.k)
             k = hhat.knn_neighbours(model, a, q, idx)
             np.testing.assert_array_equal(idx[:k], chosen)
             assert out[a] == want
@@ -83,6 +84,20 @@ def test_knn_matches_brute_force(dim, n):
     check_against_brute(model, per, np.vstack([inside, outside]))
     if n >= 100:
         assert model.n_tree.min() > 0, "the tree path was not exercised"
+
+
+@pytest.mark.parametrize("k", [1, 3, 50])
+def test_knn_with_a_fixed_k_matches_brute_force(k):
+    """``hhat.k``: a fixed number of neighbours (capped at the samples), tree and tail."""
+    rng = np.random.default_rng(7 + k)
+    low, high = np.array([-1.2, -0.07]), np.array([0.6, 0.07])
+    for n in (0, 2, 40, 600):
+        model = hhat.make_knn(2, low, high, capacity=n, leaf_size=8, min_tail=8, k=k)
+        states = low + (high - low) * rng.random((n, 2))
+        per = fill(model, states, rng.integers(0, 2, n), rng.standard_normal(n))
+        check_against_brute(model, per, low + (high - low) * rng.random((10, 2)))
+    with pytest.raises(ValueError, match="k must be >= 0"):
+        hhat.make_knn(2, low, high, capacity=4, k=-1)
 
 
 lattice = st.lists(st.tuples(st.integers(0, 4), st.integers(0, 4), st.integers(0, 1),

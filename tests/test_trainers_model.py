@@ -185,3 +185,69 @@ def test_trainer_draws_only_from_its_rng():
     tr2 = model(attend=0.5)
     ev.trainer_emit(tr2, 0.0, 1, 0, s, 1, s, rng, q)
     assert rng.bit_generator.state != state0
+
+
+# --------------------------------------------------------------------------- policy-dependent
+
+
+def test_praise_fades_once_good_behaviour_is_habitual():
+    """Always the optimal action: the habit share tends to 1, so approvals are withheld with
+    probability -> habituation; early approvals are all delivered."""
+    h, m, n = 0.6, 20.0, 3000
+    tr = model(habituation=h, habit_memory=m)
+    ev_, _ = drive(tr, n, seed=21, action=0)
+    assert np.all(ev_[:, 1] == 1.0)
+    judged_at = np.round(ev_[:, 2] / DT).astype(int)
+    late = int(np.sum(judged_at >= 500))  # habit > 1 - (1 - 1/20)**500 ~ 1
+    assert stats.binomtest(late, n - 500, 1 - h).pvalue > ALPHA
+    early = int(np.sum(judged_at < 5))  # habit <= 1 - 0.95**4 = 0.19 here
+    assert early >= 3
+    assert tr.state[core.S_HABIT] == pytest.approx(1.0, abs=1e-9)
+
+
+def test_habituation_leaves_disapproval_and_tracks_the_policy():
+    """Action 1 has z = -s, s uniform: half the judgements approve (tolerance 0.5), so the
+    habit share is about 0.5; approvals thin by habituation * 0.5, disapprovals stay."""
+    h, n = 0.8, 4000
+    base, _ = drive(model(tolerance=0.5), n, seed=22)
+    ev_, _ = drive(model(tolerance=0.5, habituation=h, habit_memory=50.0), n, seed=22)
+    neg_base, neg = int(np.sum(base[:, 1] < 0)), int(np.sum(ev_[:, 1] < 0))
+    assert neg == neg_base  # same states, same judgements: every disapproval delivered
+    pos = int(np.sum(ev_[:, 1] > 0))
+    assert stats.binomtest(pos, int(np.sum(base[:, 1] > 0)), 1 - h * 0.5).pvalue > ALPHA
+    worst, _ = drive(model(habituation=h), 500, seed=23, action=2)
+    assert len(worst) == 500 and np.all(worst[:, 1] == -1.0)  # nothing to habituate to
+
+
+# --------------------------------------------------------------------------- budgets
+
+
+@pytest.mark.parametrize("mode", ["separate", "combined"])
+def test_press_budget_is_exact(mode):
+    tr = model(tolerance=0.2, max_presses=3, press2=0.3, press3=0.6, press_mode=mode,
+               budget_presses=101)
+    ev_, _ = drive(tr, 1000, seed=24)
+    assert np.abs(ev_[:, 1]).sum() == 101 == tr.state[core.S_PRESSES]
+    judged_at = np.round(ev_[:, 2] / DT).astype(int)
+    assert judged_at.max() < 100  # >= 1 press per step: spent within the first 101 steps
+
+
+def test_seconds_budget_stops_training_time():
+    tr = model(budget_seconds=30.0)
+    ev_, _ = drive(tr, 1000, seed=25)
+    assert len(ev_) == 150 and tr.state[core.S_ACTIVE] == pytest.approx(30.0)
+    assert ev_[:, 2].max() < 30.0
+
+
+def test_knox_trainer_respects_its_budget():
+    from tamerbench.trainers.build import make_trainer
+
+    tr = make_trainer(TrainerParams(preset="knox-handcoded", budget_presses=40), "mountain_car",
+                      "rl-library")
+    q, rng, s = ev.make_queue(64), np.random.default_rng(0), np.array([-0.5, 0.01])
+    total = 0
+    for i in range(100):
+        total += ev.trainer_emit(tr, DT * i, 1, i, s, 2, s, rng, q)
+        while ev.queue_pop_due_judged(q, np.inf)[0]:
+            pass
+    assert total == 40 == tr.state[core.S_PRESSES]

@@ -58,3 +58,18 @@ def test_diagnostics_are_recorded():
     assert np.isnan(out["credit_accuracy"][0])
     assert 0.0 <= np.nanmin(out["oracle_agreement"]) <= np.nanmax(out["oracle_agreement"]) <= 1
     assert out["oracle_agreement"][4] == out["oracle_agreement"][5]  # Ĥ frozen after training
+
+
+@pytest.mark.parametrize(("over", "key", "cap"), [
+    (dict(budget_presses=250), "presses", 250),
+    (dict(budget_seconds=40.0), "active_seconds", 40.0),
+])
+def test_training_budget_is_respected_in_a_run(over, key, cap):
+    """Simultaneous run, 16 training episodes: the trainer stops when its budget is spent."""
+    spec = RunSpec(task="mountain_car", technique="action_biasing", mode="simultaneous",
+                   cs=100.0, episodes=20, train_episodes=16,
+                   trainer=TrainerParams("knox-handcoded", **over))
+    out = run(spec)
+    assert out[key].sum() == pytest.approx(cap)
+    free = run(replace(spec, trainer=TrainerParams("knox-handcoded")))
+    assert free[key].sum() > 2 * cap  # the budget binds

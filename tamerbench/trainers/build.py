@@ -36,7 +36,9 @@ _SLOTS = {"tolerance": core.P_TOLERANCE, "band": core.P_BAND,
           "drop_negative": core.P_DROP_NEGATIVE, "max_presses": core.P_MAX_PRESSES,
           "press2": core.P_PRESS2, "press3": core.P_PRESS3, "attend": core.P_ATTEND,
           "min_gap": core.P_MIN_GAP, "fatigue_seconds": core.P_FATIGUE,
-          "duty_on": core.P_DUTY_ON, "duty_off": core.P_DUTY_OFF}
+          "duty_on": core.P_DUTY_ON, "duty_off": core.P_DUTY_OFF,
+          "habituation": core.P_HABITUATION, "habit_memory": core.P_HABIT_MEMORY,
+          "budget_presses": core.P_BUDGET_PRESSES, "budget_seconds": core.P_BUDGET_SECONDS}
 """Numeric config keys copied unchanged into their parameter slot."""
 
 
@@ -105,8 +107,9 @@ def make_trainer(params: TrainerParams, task: str, variant: str, *, step_seconds
         if cfg["delay"] != "fixed":
             raise ValueError("trainer: knox-handcoded has a fixed delay; got delay "
                              f"{cfg['delay']!r}")
-        return trainer_of(core.TRAINER_KNOX, knox_params(cfg["delay_seconds"]), n_actions,
-                          step_seconds)
+        return trainer_of(core.TRAINER_KNOX, knox_params(
+            cfg["delay_seconds"], cfg["budget_presses"], cfg["budget_seconds"]), n_actions,
+            step_seconds)
     p = params_array(cfg)
     if name == "replay":
         mode, log = load_log(_log_path(cfg["log"], base))

@@ -47,7 +47,15 @@ P_DUTY_ON = 17
 P_DUTY_OFF = 18
 P_REPLAY_MODE = 19
 """Replay: 0 = time-stamped log, 1 = (episode, step) log."""
-N_PARAMS = 20
+P_HABITUATION = 20
+"""Policy-dependent feedback: an approval is withheld with probability habituation * S_HABIT."""
+P_HABIT_MEMORY = 21
+"""Judgements over which S_HABIT averages (an exponential moving average of rate 1/memory)."""
+P_BUDGET_PRESSES = 22
+"""Most presses in a run (0: no limit); every trainer kind."""
+P_BUDGET_SECONDS = 23
+"""Most simulated seconds of active training in a run (0: no limit); every trainer kind."""
+N_PARAMS = 24
 
 THRESHOLD, BOLTZMANN = 0, 1
 SEPARATE, COMBINED = 0, 1
@@ -71,7 +79,10 @@ S_CURSOR = 6
 """Replay: index of the next log row."""
 S_CALLS = 7
 """Calls of ``trainer_emit`` (training steps seen)."""
-N_STATE = 8
+S_HABIT = 8
+"""Moving average of the trainer's approvals over its recent judgements: how habitual good
+behaviour has become (policy-dependent feedback)."""
+N_STATE = 9
 
 LOG_COLUMNS = 3
 """Replay log rows: ``[time, -1, value]`` (time mode) or ``[episode, step, value]``."""

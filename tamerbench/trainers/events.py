@@ -20,6 +20,8 @@ import numpy as np
 
 from tamerbench._jit import kernel
 from tamerbench.trainers.core import (
+    P_BUDGET_PRESSES,
+    P_BUDGET_SECONDS,
     P_REPLAY_MODE,
     S_ACTIVE,
     S_CALLS,
@@ -65,6 +67,18 @@ def _knox_emit(tr: Trainer, t: float, state: np.ndarray, action: int,
 
 
 @kernel
+def budget_spent(tr: Trainer) -> bool:
+    """Whether the run's training budget (presses or active seconds; 0 = none) is used up.
+
+    A trainer whose budget is spent is silent and stops counting active time for the rest
+    of the run (a person who has stopped training).
+    """
+    p, st = tr.params, tr.state
+    return (p[P_BUDGET_PRESSES] > 0.0 and st[S_PRESSES] >= p[P_BUDGET_PRESSES]) or \
+        (p[P_BUDGET_SECONDS] > 0.0 and st[S_ACTIVE] >= p[P_BUDGET_SECONDS] - 1e-9)
+
+
+@kernel
 def trainer_emit(tr: Trainer, t: float, episode: int, step: int, state: np.ndarray,
                  action: int, next_state: np.ndarray, rng: np.random.Generator,
                  queue: EventQueue) -> int:
@@ -76,6 +90,8 @@ def trainer_emit(tr: Trainer, t: float, episode: int, step: int, state: np.ndarr
     ``next_state`` is accepted for trainers that judge outcomes; none does yet.
     """
     tr.state[S_CALLS] += 1
+    if tr.code == TRAINER_NONE or budget_spent(tr):
+        return 0
     if tr.code == TRAINER_KNOX:
         return _knox_emit(tr, t, state, action, queue)
     if tr.code == TRAINER_MODEL:

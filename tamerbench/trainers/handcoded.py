@@ -21,6 +21,7 @@ from __future__ import annotations
 import numpy as np
 
 from tamerbench._jit import kernel
+from tamerbench.trainers.core import N_PARAMS, P_BUDGET_PRESSES, P_BUDGET_SECONDS
 
 PRESET = "knox-handcoded"
 KNOX_DELAY = 0
@@ -31,11 +32,20 @@ NONE = 1
 RIGHT = 2
 
 
-def knox_params(delay: float = 0.5) -> np.ndarray:
-    """Parameter array of Knox's trainer: ``[delay]`` (seconds, non-negative)."""
+def knox_params(delay: float = 0.5, budget_presses: int = 0,
+                budget_seconds: float = 0.0) -> np.ndarray:
+    """Parameter array of Knox's trainer.
+
+    The delay (seconds, non-negative) is in slot ``KNOX_DELAY``, the run's training budget
+    in the common budget slots (0: none).
+    """
     if delay < 0.0:
         raise ValueError(f"knox trainer delay must be non-negative, got {delay}")
-    return np.array([float(delay)])
+    p = np.zeros(N_PARAMS)
+    p[KNOX_DELAY] = float(delay)
+    p[P_BUDGET_PRESSES] = float(budget_presses)
+    p[P_BUDGET_SECONDS] = float(budget_seconds)
+    return p
 
 
 @kernel

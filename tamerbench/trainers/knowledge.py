@@ -100,8 +100,10 @@ def sarsa_weights(spec: RunSpec) -> tuple[RBF, np.ndarray]:
     spec = loop.resolve(spec)
     cfg = loop._loop_config(spec)
     rbf = loop.q_grid(spec)
-    rbf_h = loop._grid(spec, spec.hhat.rbf_per_dim, spec.hhat.rel_width, loop.HHAT_BIAS)
-    rbf_e = loop._grid(spec, spec.eligibility.rbf_per_dim, spec.eligibility.rel_width, 0.0)
+    rbf_h = loop._grid(spec, spec.hhat.rbf_per_dim, spec.hhat.rel_width, loop.HHAT_BIAS,
+                       spec.hhat.normalise)
+    rbf_e = loop._grid(spec, spec.eligibility.rbf_per_dim, spec.eligibility.rel_width, 0.0,
+                       spec.eligibility.normalise)
     lr = make_learner(loop.initial_weights(spec, rbf, cfg.n_actions), cfg.gamma * spec.sarsa.lam)
     hu = loop._make_human(spec, cfg, rbf_h, rbf_e)
     cur, nxt = (loop._make_work(spec, rbf, rbf_h, rbf_e, cfg.n_actions) for _ in range(2))

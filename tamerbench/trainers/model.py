@@ -32,7 +32,16 @@ delay is random, so a deterministic trainer draws nothing:
    every ``min_gap`` seconds. ``separate``: each press is one event of value +/-1;
    ``combined``: one event of value +/-n at ``t + D``. A judgement whose first press would
    come less than ``min_gap`` after the latest scheduled press (``S_LAST_PRESS``), or that
-   does not fit in the queue, is dropped (``S_DROPPED``).
+   does not fit in the queue, is dropped (``S_DROPPED``). With a press budget
+   (``P_BUDGET_PRESSES``) the judgement that reaches it presses only the presses left.
+9. *Policy-dependent feedback* (MacGlashan et al. 2017: praise fades once a behaviour is
+   habitual). ``S_HABIT`` is the moving average, over the trainer's judgements, of its
+   approvals (1 for a judgement that approves, 0 otherwise; rate ``1 / habit_memory``),
+   updated before the mistake flip: the share of recent behaviour the trainer found good.
+   An approval (after the flip and positivity) is withheld with probability
+   ``habituation * S_HABIT`` (its value before this judgement). Disapproval is unaffected:
+   as the learner's policy improves, praise thins while correction stays.
+   ``habituation = 0`` (every shipped preset) draws nothing and changes nothing.
 """
 
 from __future__ import annotations
@@ -51,6 +60,7 @@ from tamerbench.trainers.core import (
     P_ATTEND,
     P_BAND,
     P_BIAS,
+    P_BUDGET_PRESSES,
     P_DELAY,
     P_DELAY1,
     P_DELAY2,
@@ -58,6 +68,8 @@ from tamerbench.trainers.core import (
     P_DUTY_OFF,
     P_DUTY_ON,
     P_FATIGUE,
+    P_HABIT_MEMORY,
+    P_HABITUATION,
     P_JUDGEMENT,
     P_MAX_PRESSES,
     P_MIN_GAP,
@@ -70,6 +82,7 @@ from tamerbench.trainers.core import (
     S_ACTIVE,
     S_DROPPED,
     S_EVENTS,
+    S_HABIT,
     S_JUDGED,
     S_LAST_PRESS,
     S_PRESSES,
@@ -168,6 +181,8 @@ def deliver(tr: Trainer, t: float, sign: int, n: int, rng: np.random.Generator,
             queue: EventQueue) -> int:
     """Queue ``n`` presses of sign ``sign`` judging the step at ``t``; returns events queued."""
     p, st = tr.params, tr.state
+    if p[P_BUDGET_PRESSES] > 0.0:  # the last judgement within the budget may press less
+        n = min(n, int(p[P_BUDGET_PRESSES] - st[S_PRESSES]))
     first = t + sample_delay(p, rng)
     gap = p[P_MIN_GAP]
     combined = int(p[P_PRESS_MODE]) == COMBINED
@@ -203,10 +218,16 @@ def model_emit(tr: Trainer, t: float, state: np.ndarray, action: int,
     oracle_q(tr.knowledge, state, tr.work)
     z = normalised_advantage(tr.work, action) + p[P_BIAS]
     sign = judge_sign(p, z, rng)
+    habit = st[S_HABIT]
+    if p[P_HABITUATION] > 0.0:
+        good = 1.0 if sign > 0 else 0.0
+        st[S_HABIT] = habit + (good - habit) / p[P_HABIT_MEMORY]
     if sign == 0:
         return 0
     if bernoulli(rng, p[P_MISTAKE]):
         sign = -sign
     if sign < 0 and bernoulli(rng, p[P_DROP_NEGATIVE]):
+        return 0
+    if sign > 0 and bernoulli(rng, p[P_HABITUATION] * habit):
         return 0
     return deliver(tr, t, sign, press_count(p, z), rng, queue)

@@ -23,7 +23,8 @@ BASE: dict[str, Any] = dict(
     drop_negative=0.0, max_presses=1, press2=0.5, press3=0.9, press_mode="separate",
     delay="fixed", delay_seconds=0.5, delay_lo=0.2, delay_hi=0.8, delay_shape=4.0,
     delay_scale=0.125, delay_median=0.5, delay_sigma=0.35, attend=1.0, min_gap=0.0,
-    fatigue_seconds=0.0, duty_on=0.0, duty_off=0.0, log="",
+    fatigue_seconds=0.0, duty_on=0.0, duty_off=0.0, log="", habituation=0.0, habit_memory=20.0,
+    budget_presses=0, budget_seconds=0.0,
 )
 """Every model parameter's value in the ``ideal`` preset; other presets change a few."""
 

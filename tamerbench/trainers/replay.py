@@ -29,6 +29,7 @@ import numpy as np
 from tamerbench._jit import kernel
 from tamerbench.trainers.core import (
     LOG_COLUMNS,
+    P_BUDGET_PRESSES,
     REPLAY_STEP,
     REPLAY_TIME,
     S_CURSOR,
@@ -166,6 +167,13 @@ def _before(log: np.ndarray, i: int, episode: int, step: int) -> bool:
 
 
 @kernel
+def _budget_left(tr: Trainer, pending: int) -> bool:
+    """Whether one more press fits in the run's press budget (0: no limit)."""
+    cap = tr.params[P_BUDGET_PRESSES]
+    return cap <= 0.0 or tr.state[S_PRESSES] + pending < cap
+
+
+@kernel
 def replay_emit(tr: Trainer, t: float, episode: int, step: int, rng: np.random.Generator,
                 queue: EventQueue, mode: int) -> int:
     """Queue the logged events of the step starting at ``t`` (see the module docstring)."""
@@ -174,7 +182,8 @@ def replay_emit(tr: Trainer, t: float, episode: int, step: int, rng: np.random.G
     if mode == REPLAY_TIME:
         end = t + tr.step_seconds
         while i < n and log[i, 0] < end:
-            if log[i, 0] >= t and queue.count[0] < queue.t.shape[0]:
+            if log[i, 0] >= t and queue.count[0] < queue.t.shape[0] and \
+                    _budget_left(tr, events):
                 queue_push(queue, log[i, 0], log[i, 2], np.nan)
                 events += 1
             i += 1
@@ -182,7 +191,7 @@ def replay_emit(tr: Trainer, t: float, episode: int, step: int, rng: np.random.G
         while i < n and _before(log, i, episode, step):
             i += 1
         while i < n and log[i, 0] == episode and log[i, 1] == step:
-            if queue.count[0] < queue.t.shape[0]:
+            if queue.count[0] < queue.t.shape[0] and _budget_left(tr, events):
                 queue_push(queue, t + sample_delay(tr.params, rng), log[i, 2], t)
                 events += 1
             i += 1

@@ -1,0 +1,313 @@
+"""Calibration of simulated trainers against the human data we have (docs/calibration.md).
+
+The facts (Knox & Stone 2012 and the original human models):
+
+* the original mountain-car human models H1-100, H2-100 and H1-1 (fixed linear Ĥ weights,
+  read from ``../shared/data/knox-mc-hhat/`` relative to the repository): their greedy
+  TAMER-only score, their agreement with the oracle's greedy action on the agreement sample,
+  and their output range;
+* the paper's sessions: mountain car 16 training episodes in about 8 minutes, cart pole 12
+  episodes in about 15 minutes, each trained by an author (an expert), the cart-pole Ĥ by
+  k-NN.
+
+:func:`traits` measures the same traits for any Ĥ — a fixed model, or one a simulated
+trainer trains in a sequential TAMER-only session — so presets can be fitted to the human
+models (:func:`fit`). A *trait set* is: ``score`` (mean reward per episode of the greedy
+TAMER-only policy on the frozen Ĥ), ``agreement`` (share of the agreement sample where
+argmax Ĥ is the oracle's greedy action), ``h_lo``/``h_hi`` (the 5th and 95th percentiles of
+Ĥ over the agreement sample and all actions), ``session_seconds`` (simulated seconds of
+training in phase 1), ``presses`` (button presses in phase 1).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from tamerbench.spec import HhatParams, RunSpec, TrainerParams, resolve
+
+HUMAN_MODELS = ("H1-100", "H2-100", "H1-1")
+"""The original mountain-car human models (files ``<name>.model``)."""
+
+HUMAN_DIR = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "knox-mc-hhat"
+"""Where the human models are read from: ``../shared/data/knox-mc-hhat`` of the repository."""
+
+TRAIT_NAMES = ("score", "agreement", "h_lo", "h_hi", "session_seconds", "presses")
+
+SESSION_SECONDS = {"mountain_car": 8 * 60.0, "cart_pole": 15 * 60.0}
+"""The paper's session lengths (about 8 and 15 minutes; §4.2)."""
+SESSION_EPISODES = {"mountain_car": 16, "cart_pole": 12}
+"""The paper's training episodes per session."""
+
+
+def human_model_path(name: str, directory: Path = HUMAN_DIR) -> Path:
+    """Path of an original human model; FileNotFoundError names the folder if absent."""
+    path = directory / f"{name}.model"
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: original human model not found (expected in "
+                                "../shared/data/knox-mc-hhat relative to the repository)")
+    return path
+
+
+def _run_keep(spec: RunSpec) -> tuple[dict[str, np.ndarray], Any, Any]:
+    """:func:`tamerbench.run.run`, also returning the run's human side and loop config.
+
+    The calibration needs the trained Ĥ and the trainer's phase-1 counters, which the
+    per-episode records do not hold; this repeats ``run``'s set-up line by line.
+    """
+    from tamerbench import run as R
+
+    spec = resolve(spec)
+    cfg = R._loop_config(spec)
+    rbf = R.q_grid(spec)
+    rbf_h = R._grid(spec, spec.hhat.rbf_per_dim, spec.hhat.rel_width, R.HHAT_BIAS,
+                    spec.hhat.normalise)
+    rbf_e = R._grid(spec, spec.eligibility.rbf_per_dim, spec.eligibility.rel_width, 0.0,
+                    spec.eligibility.normalise)
+    lr = R.make_learner(R.initial_weights(spec, rbf, cfg.n_actions), cfg.gamma * spec.sarsa.lam)
+    hu = R._make_human(spec, cfg, rbf_h, rbf_e)
+    cur, nxt = (R._make_work(spec, rbf, rbf_h, rbf_e, cfg.n_actions) for _ in range(2))
+    rec = R._make_records(spec.episodes)
+    g = R.generators(spec)
+    R._run_episodes(cfg, rbf, lr, hu, cur, nxt, rec, g["env"], g["agent"], g["trainer"],
+                    g["train"])
+    return rec._asdict(), hu, cfg
+
+
+def _h_on_sample(hu: Any, cfg: Any) -> np.ndarray:
+    """Ĥ of every action at every agreement-sample state, shape (n, n_actions)."""
+    from tamerbench import hhat
+
+    n = hu.sample.shape[0]
+    out = np.zeros((n, cfg.n_actions))
+    md, ptr = hu.model, hu.sample_ptr
+    for i in range(n):
+        lo = int(ptr[i])
+        hhat.predict(cfg.hhat_kind, md.rbf_h, md.w_h, md.knn, cfg.n_actions, hu.sample[i],
+                     hu.sample_idx[lo:], hu.sample_val[lo:], int(ptr[i + 1]) - lo, out[i])
+    return out
+
+
+def traits(spec: RunSpec) -> dict[str, float]:
+    """The trait set of one sequential TAMER-only run (``spec.technique = "tamer"``)."""
+    from tamerbench.trainers import core
+
+    if spec.technique != "tamer" or spec.mode != "sequential":
+        raise ValueError("traits: needs a sequential TAMER-only spec")
+    rec, hu, cfg = _run_keep(spec)
+    h = _h_on_sample(hu, cfg)
+    st = hu.feedback.trainer.state
+    return {"score": float(np.mean(rec["reward"])),
+            "agreement": float(rec["oracle_agreement"][-1]),
+            "h_lo": float(np.percentile(h, 5)), "h_hi": float(np.percentile(h, 95)),
+            "session_seconds": float(st[core.S_ACTIVE]), "presses": float(st[core.S_PRESSES])}
+
+
+def mean_traits(specs: Iterable[RunSpec]) -> dict[str, tuple[float, float, int]]:
+    """Mean, standard error and count of each trait over runs."""
+    rows = [traits(s) for s in specs]
+    out = {}
+    for k in TRAIT_NAMES:
+        x = np.array([r[k] for r in rows])
+        se = float(x.std(ddof=1) / math.sqrt(len(x))) if len(x) > 1 else math.nan
+        out[k] = (float(x.mean()), se, len(x))
+    return out
+
+
+def human_spec(name: str, episodes: int = 20, directory: Path = HUMAN_DIR) -> RunSpec:
+    """Greedy TAMER-only evaluation of an original human model (rl-library mountain car)."""
+    return RunSpec(task="mountain_car", technique="tamer", mode="sequential", episodes=episodes,
+                   seed=2012, hhat=HhatParams(kind="fixed",
+                                              path=str(human_model_path(name, directory))),
+                   study="calibration", condition=name)
+
+
+def session_spec(task: str, trainer: TrainerParams, replicate: int, episodes: int = 20,
+                 seed: int = 2012) -> RunSpec:
+    """A paper-length training session (16 MC / 12 CP episodes) then greedy evaluation.
+
+    Mountain car trains a linear Ĥ (the human models' form), cart pole a k-NN Ĥ (§4.2).
+    """
+    kind = "linear" if task == "mountain_car" else "knn"
+    return RunSpec(task=task, technique="tamer", mode="sequential", episodes=episodes,
+                   train_episodes=SESSION_EPISODES[task], seed=seed, replicate=replicate,
+                   hhat=HhatParams(kind=kind), trainer=trainer, study="calibration",
+                   condition=trainer.preset)
+
+
+@dataclass(frozen=True)
+class Target:
+    """A calibration target: a trait's value and the tolerance within which a fit matches."""
+
+    trait: str
+    value: float
+    tolerance: float
+
+    def error(self, got: float) -> float:
+        """Distance in tolerances (<= 1: within the tolerance)."""
+        return abs(got - self.value) / self.tolerance
+
+
+def measure_grid(task: str, base: TrainerParams, grid: dict[str, Sequence[Any]],
+                 replicates: int, episodes: int = 20) -> list[tuple[dict[str, Any], dict]]:
+    """Every grid point's mean traits.
+
+    ``grid`` maps trainer fields to candidate values; each point is ``base`` with those
+    fields replaced, measured on replicates 0 .. replicates - 1 (the same seeds for every
+    point: common random numbers).
+    """
+    names = sorted(grid)
+    out = []
+    for values in itertools.product(*(grid[n] for n in names)):
+        point = dict(zip(names, values, strict=True))
+        tr = replace(base, **point)
+        out.append((point, mean_traits(session_spec(task, tr, r, episodes)
+                                       for r in range(replicates))))
+    return out
+
+
+def rank(rows: list[tuple[dict[str, Any], dict]], targets: list[Target]
+         ) -> list[tuple[float, dict[str, Any], dict]]:
+    """Grid rows with their total squared error in tolerances, best first (stable)."""
+    scored = [(sum(t.error(m[t.trait][0]) ** 2 for t in targets), p, m) for p, m in rows]
+    return sorted(scored, key=lambda row: row[0])
+
+
+# ----------------------------------------------------------------------------- the procedure
+
+MC_GRID: dict[str, Sequence[Any]] = {
+    "attend": (0.15, 0.3, 0.6, 1.0),
+    "mistake": (0.0, 0.05, 0.1, 0.2),
+    "noise": (0.0, 0.3, 0.6),
+}
+"""Mountain car: feedback rate, consistency and knowledge noise, over the typical trainer."""
+
+CP_GRID: dict[str, Sequence[Any]] = {
+    "attend": (0.15, 0.3, 0.6, 1.0),
+    "mistake": (0.0, 0.05, 0.1, 0.2),
+}
+"""Cart pole: feedback rate and consistency, over the typical trainer with oracle knowledge."""
+
+MC_BASE = TrainerParams(preset="typical", knowledge="noisy")
+CP_BASE = TrainerParams(preset="typical")
+
+FIT_EPISODES = 10
+"""Greedy evaluation episodes per run in the fits (20 for the human models)."""
+
+TOLERANCES = {"score": 3.0, "agreement": 0.05, "session_seconds": 120.0}
+"""Match tolerances: reward per episode, share of the agreement sample, seconds."""
+
+CP_SESSION_FLOOR = 0.8
+"""Cart pole's session: 12 episodes of at most 300 steps are at most 720 s of training, less
+than the paper's "about 15 minutes" (which includes pauses), so the target is that the
+training episodes mostly reach the cap: at least this share of 720 s."""
+
+
+def human_targets(name: str, replicates: int) -> dict[str, tuple[float, float, int]]:
+    """Mean traits of one original human model (greedy evaluation, 20 episodes a run)."""
+    return mean_traits(replace(human_spec(name), replicate=r) for r in range(replicates))
+
+
+def mc_targets(human: dict[str, tuple[float, float, int]]) -> list[Target]:
+    """A human model's score and agreement, and the paper's 8-minute session."""
+    return [Target("score", human["score"][0], TOLERANCES["score"]),
+            Target("agreement", human["agreement"][0], TOLERANCES["agreement"]),
+            Target("session_seconds", SESSION_SECONDS["mountain_car"],
+                   TOLERANCES["session_seconds"])]
+
+
+def cp_targets() -> list[Target]:
+    """Cart pole: training episodes near the cap (the only cart-pole fact with a number)."""
+    cap = SESSION_EPISODES["cart_pole"] * 300 * 0.2
+    return [Target("session_seconds", cap, cap * (1 - CP_SESSION_FLOOR))]
+
+
+def _fmt(m: dict[str, tuple[float, float, int]], keys: Sequence[str] = TRAIT_NAMES) -> str:
+    cells = []
+    for k in keys:
+        mean, se, _ = m[k]
+        cells.append(f"{mean:.3g} ({se:.2g})" if se == se else f"{mean:.3g}")
+    return " | ".join(cells)
+
+
+def calibrate(out: Path, replicates: int = 8, human_dir: Path = HUMAN_DIR) -> dict[str, Any]:
+    """Run the whole calibration and write ``out/report.md`` and ``out/calibration.json``.
+
+    Returns the JSON-ready summary (human traits, every grid point, the chosen fits).
+    """
+    import json
+    import time
+
+    from tamerbench.results import atomic_write
+
+    def write_text(path: Path, text: str) -> None:
+        atomic_write(path, lambda fh: fh.write(text.encode()))
+
+    t0 = time.time()
+    humans = {n: human_targets_from(n, replicates, human_dir) for n in HUMAN_MODELS}
+    fits: dict[str, Any] = {}
+    mc = measure_grid("mountain_car", MC_BASE, MC_GRID, replicates, FIT_EPISODES)
+    for preset, human in (("knox-h1", "H1-100"), ("knox-h2", "H2-100")):
+        fits[preset] = {"task": "mountain_car", "target": human,
+                        "rows": rank(mc, mc_targets(humans[human]))}
+    cp = measure_grid("cart_pole", CP_BASE, CP_GRID, replicates, FIT_EPISODES)
+    fits["expert-cp"] = {"task": "cart_pole", "target": "session",
+                         "rows": rank(cp, cp_targets())}
+    summary = {"replicates": replicates, "seconds": time.time() - t0, "humans": humans,
+               "fits": {k: {**v, "rows": [{"error": e, "point": p, "traits": m}
+                                          for e, p, m in v["rows"]]}
+                        for k, v in fits.items()}}
+    out.mkdir(parents=True, exist_ok=True)
+    write_text(out / "calibration.json", json.dumps(summary, indent=1, sort_keys=True))
+    write_text(out / "report.md", render(summary))
+    return summary
+
+
+def human_targets_from(name: str, replicates: int, directory: Path) -> dict[str, Any]:
+    """:func:`human_targets` for the model files in ``directory``."""
+    return mean_traits(replace(human_spec(name, directory=directory), replicate=r)
+                       for r in range(replicates))
+
+
+def render(summary: dict[str, Any]) -> str:
+    """The calibration report (Markdown) of a :func:`calibrate` summary."""
+    head = "| Ĥ | " + " | ".join(TRAIT_NAMES) + " |"
+    rule = "| --- " * (len(TRAIT_NAMES) + 1) + "|"
+    lines = ["# Trainer calibration", "",
+             f"Made by `tamerbench calibrate` ({summary['replicates']} runs per row, seed 2012, "
+             f"{summary['seconds']:.0f} s). Mean (SE) over runs. See docs/calibration.md.", "",
+             "## The original human models (greedy TAMER-only, 20 episodes a run)", "",
+             head, rule]
+    for name, m in summary["humans"].items():
+        lines.append(f"| {name} | {_fmt(m)} |")
+    for preset, f in summary["fits"].items():
+        lines += ["", f"## {preset} ({f['task']}, target {f['target']})", "",
+                  "| error | point | " + " | ".join(TRAIT_NAMES) + " |",
+                  "| --- " * (len(TRAIT_NAMES) + 2) + "|"]
+        for row in f["rows"]:
+            point = ", ".join(f"{k} {v:g}" for k, v in row["point"].items())
+            lines.append(f"| {row['error']:.2f} | {point} | {_fmt(row['traits'])} |")
+    return "\n".join(lines) + "\n"
+
+
+def cli_calibrate(args: Any) -> int:
+    """``tamerbench calibrate``: exit 2 when the human models are missing."""
+    from tamerbench.errors import UserError
+
+    directory = Path(args.human_dir) if args.human_dir else HUMAN_DIR
+    try:
+        for name in HUMAN_MODELS:
+            human_model_path(name, directory)
+    except FileNotFoundError as exc:
+        raise UserError(str(exc)) from None
+    if args.runs < 2:
+        raise UserError(f"--runs: need at least 2 runs per point, got {args.runs}")
+    summary = calibrate(Path(args.out), args.runs, directory)
+    print(f"wrote {args.out}/report.md ({summary['seconds']:.0f} s)")
+    return 0
