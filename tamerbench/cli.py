@@ -69,7 +69,7 @@ def _add_calibrate(sub: argparse._SubParsersAction) -> None:
                        description="Measure the original human models and fit the calibrated "
                        "trainer presets (docs/calibration.md).")
     p.add_argument("--out", default="reports/calibration", help="report folder")
-    p.add_argument("--runs", type=int, default=8, help="runs per measured point (default 8)")
+    p.add_argument("--runs", type=int, default=4, help="runs per measured point (default 4)")
     p.add_argument("--human-dir", default=None,
                    help="folder of H1-100.model etc. (default: ../shared/data/knox-mc-hhat)")
     p.set_defaults(handler="tamerbench.trainers.calibration:cli_calibrate")

@@ -8,5 +8,6 @@ that validating a study does not import the compiled trainer code. See docs/trai
 
 PRESET_NAMES: tuple[str, ...] = (
     "none", "ideal", "attentive", "typical", "sparse", "noisy", "fatigued", "positive-biased",
-    "novice", "replay", "knox-handcoded",
+    "novice", "knox-h1", "knox-h2", "expert-cp",
+    "replay", "knox-handcoded",
 )

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import sys
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -169,30 +170,49 @@ def measure_grid(task: str, base: TrainerParams, grid: dict[str, Sequence[Any]],
         tr = replace(base, **point)
         out.append((point, mean_traits(session_spec(task, tr, r, episodes)
                                        for r in range(replicates))))
+        print(f"calibrate: {task} {point}: " + ", ".join(
+            f"{k} {v[0]:.3g}" for k, v in out[-1][1].items()), file=sys.stderr, flush=True)
     return out
 
 
-def rank(rows: list[tuple[dict[str, Any], dict]], targets: list[Target]
-         ) -> list[tuple[float, dict[str, Any], dict]]:
-    """Grid rows with their total squared error in tolerances, best first (stable)."""
-    scored = [(sum(t.error(m[t.trait][0]) ** 2 for t in targets), p, m) for p, m in rows]
+def press_rate(m: dict[str, tuple[float, float, int]]) -> float:
+    """Mean presses per second of training in a session."""
+    secs = m["session_seconds"][0]
+    return m["presses"][0] / secs if secs > 0 else 0.0
+
+
+def rank(rows: list[tuple[dict[str, Any], dict]], targets: list[Target],
+         max_press_rate: float = math.inf) -> list[tuple[float, dict[str, Any], dict]]:
+    """Grid rows with their total squared error in tolerances, best first (stable).
+
+    Rows pressing faster than ``max_press_rate`` per second are infeasible (error inf).
+    """
+    scored = [(math.inf if press_rate(m) > max_press_rate else
+               sum(t.error(m[t.trait][0]) ** 2 for t in targets), p, m) for p, m in rows]
     return sorted(scored, key=lambda row: row[0])
 
 
 # ----------------------------------------------------------------------------- the procedure
 
 MC_GRID: dict[str, Sequence[Any]] = {
-    "attend": (0.15, 0.3, 0.6, 1.0),
-    "mistake": (0.0, 0.05, 0.1, 0.2),
-    "noise": (0.0, 0.3, 0.6),
+    "attend": (0.2, 0.5, 1.0),
+    "mistake": (0.0, 0.1, 0.2),
+    "noise": (0.0, 0.4),
 }
-"""Mountain car: feedback rate, consistency and knowledge noise, over the typical trainer."""
+"""Mountain car: feedback rate, consistency and knowledge noise, over the typical trainer
+(a coarse grid: the whole calibration has to run on a shared 2-core machine)."""
 
 CP_GRID: dict[str, Sequence[Any]] = {
-    "attend": (0.15, 0.3, 0.6, 1.0),
-    "mistake": (0.0, 0.05, 0.1, 0.2),
+    "attend": (0.4, 1.0),
+    "max_presses": (1, 3),
+    "min_gap": (0.0, 0.3),
+    "delay_sigma": (0.1, 0.35),
 }
-"""Cart pole: feedback rate and consistency, over the typical trainer with oracle knowledge."""
+"""Cart pole: feedback rate and the timing of presses (presses per judgement, least gap
+between presses, spread of the reaction delay), over the typical trainer with oracle
+knowledge. A first grid over attend x mistake alone never reached the target (the best
+session was 123 s of 720): with two actions the judgement is almost always right, and
+what decides is whether the presses credit the judged step."""
 
 MC_BASE = TrainerParams(preset="typical", knowledge="noisy")
 CP_BASE = TrainerParams(preset="typical")
@@ -202,6 +222,11 @@ FIT_EPISODES = 10
 
 TOLERANCES = {"score": 3.0, "agreement": 0.05, "session_seconds": 120.0}
 """Match tolerances: reward per episode, share of the agreement sample, seconds."""
+
+MAX_PRESS_RATE = 3.5
+"""Cart pole: the most presses per second a person sustains over a session (an assumption:
+the typical trainer's 0.3 s least gap allows 3.3). Without it the longest sessions come
+from three presses on every 0.2 s step, 15 a second."""
 
 CP_SESSION_FLOOR = 0.8
 """Cart pole's session: 12 episodes of at most 300 steps are at most 720 s of training, less
@@ -258,7 +283,7 @@ def calibrate(out: Path, replicates: int = 8, human_dir: Path = HUMAN_DIR) -> di
                         "rows": rank(mc, mc_targets(humans[human]))}
     cp = measure_grid("cart_pole", CP_BASE, CP_GRID, replicates, FIT_EPISODES)
     fits["expert-cp"] = {"task": "cart_pole", "target": "session",
-                         "rows": rank(cp, cp_targets())}
+                         "rows": rank(cp, cp_targets(), MAX_PRESS_RATE)}
     summary = {"replicates": replicates, "seconds": time.time() - t0, "humans": humans,
                "fits": {k: {**v, "rows": [{"error": e, "point": p, "traits": m}
                                           for e, p, m in v["rows"]]}
@@ -281,18 +306,21 @@ def render(summary: dict[str, Any]) -> str:
     rule = "| --- " * (len(TRAIT_NAMES) + 1) + "|"
     lines = ["# Trainer calibration", "",
              f"Made by `tamerbench calibrate` ({summary['replicates']} runs per row, seed 2012, "
-             f"{summary['seconds']:.0f} s). Mean (SE) over runs. See docs/calibration.md.", "",
+             f"{summary['seconds']:.0f} s). Mean (SE) over runs. See docs/calibration.md.",
+             *([f"Note: {summary['note']}."] if summary.get("note") else []), "",
              "## The original human models (greedy TAMER-only, 20 episodes a run)", "",
              head, rule]
     for name, m in summary["humans"].items():
         lines.append(f"| {name} | {_fmt(m)} |")
     for preset, f in summary["fits"].items():
         lines += ["", f"## {preset} ({f['task']}, target {f['target']})", "",
-                  "| error | point | " + " | ".join(TRAIT_NAMES) + " |",
-                  "| --- " * (len(TRAIT_NAMES) + 2) + "|"]
+                  "| error | point | " + " | ".join(TRAIT_NAMES) + " | presses/s |",
+                  "| --- " * (len(TRAIT_NAMES) + 3) + "|"]
         for row in f["rows"]:
             point = ", ".join(f"{k} {v:g}" for k, v in row["point"].items())
-            lines.append(f"| {row['error']:.2f} | {point} | {_fmt(row['traits'])} |")
+            rate = press_rate(row["traits"])
+            lines.append(f"| {row['error']:.2f} | {point} | {_fmt(row['traits'])} | "
+                         f"{rate:.2f} |")
     return "\n".join(lines) + "\n"
 
 

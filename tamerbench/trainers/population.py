@@ -305,7 +305,7 @@ def describe(pop: Population) -> list[str]:
     """One readable line per drawn parameter (for ``validate``).
 
     For example ``mistake ~ beta(a=2, b=18) on [0, 1]: mean 0.1, sd 0.0655, 90% in
-    [0.0224, 0.211]``.
+    [0.019, 0.226]``.
     """
     lines = []
     for name, d in pop.params:

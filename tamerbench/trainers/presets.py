@@ -44,6 +44,12 @@ PRESETS: dict[str, dict[str, Any]] = {
     "fatigued": dict(_TYPICAL, attend=0.5, fatigue_seconds=90.0),
     "positive-biased": dict(_TYPICAL, bias=0.1, drop_negative=0.7),
     "novice": dict(_TYPICAL, knowledge="partial", partial_episodes=20),
+    # calibrated (docs/calibration.md, reports/calibration/): fitted to the original human
+    # models' TAMER-only score and oracle agreement and to the paper's 8-minute session
+    "knox-h1": dict(_TYPICAL, knowledge="noisy", noise=0.4, attend=1.0, mistake=0.0),
+    "knox-h2": dict(_TYPICAL, knowledge="noisy", noise=0.4, attend=0.5, mistake=0.0),
+    # the longest cart-pole session among trainers pressing at most 3.5 times a second
+    "expert-cp": dict(_TYPICAL, attend=1.0, max_presses=1, delay_sigma=0.1),
     "replay": dict(delay="fixed", delay_seconds=0.5),
     "knox-handcoded": dict(delay="fixed", delay_seconds=0.5),
 }
