@@ -187,7 +187,7 @@ def rank(rows: list[tuple[dict[str, Any], dict]], targets: list[Target],
 
     Rows pressing faster than ``max_press_rate`` per second are infeasible (error inf).
     """
-    scored = [(math.inf if press_rate(m) > max_press_rate else
+    scored = [(math.inf if max_press_rate < math.inf and press_rate(m) > max_press_rate else
                sum(t.error(m[t.trait][0]) ** 2 for t in targets), p, m) for p, m in rows]
     return sorted(scored, key=lambda row: row[0])
 
