@@ -63,7 +63,7 @@ from tamerbench.sarsa import (
     td_update,
     zero_other_traces,
 )
-from tamerbench.spec import MODES, RunSpec, has_phase1, resolve, uses_hhat
+from tamerbench.spec import MODES, NORMALISATIONS, RunSpec, has_phase1, resolve, uses_hhat
 from tamerbench.tasks import TASK_CODES, VARIANT_CODES, env_reset, env_step, task_info
 from tamerbench.trainers.build import make_trainer
 from tamerbench.trainers.core import S_ACTIVE, S_EVENTS, S_PRESSES, Trainer
@@ -83,8 +83,6 @@ from tamerbench.trainers.events import (
     trainer_preset,
 )
 
-#: Normalised feature range per task (REFERENCE.md §Features: [-1, 1] for mountain car).
-FEATURE_RANGE = {"mountain_car": (-1.0, 1.0), "cart_pole": (0.0, 1.0)}
 #: Bias feature of Ĥ's linear model (the layout of the original human models).
 HHAT_BIAS = 0.1
 #: States of the fixed sample on which argmax Ĥ is compared with the oracle's greedy action.
@@ -712,23 +710,26 @@ def _oracle_agreement(cfg: LoopConfig, hu: Human) -> float:
 # ----------------------------------------------------------------------------- Python side
 
 
-def _grid(spec: RunSpec, n: int, rel_width: float, bias: float) -> RBF:
-    return _task_grid(spec.task, n, rel_width, bias, spec.sarsa.cutoff)
+def _grid(spec: RunSpec, n: int, rel_width: float, bias: float, normalise: str) -> RBF:
+    return _task_grid(spec.task, n, rel_width, bias, spec.sarsa.cutoff, normalise)
 
 
-def _task_grid(task: str, n: int, rel_width: float, bias: float, cutoff: float) -> RBF:
+def _task_grid(task: str, n: int, rel_width: float, bias: float, cutoff: float,
+               normalise: str) -> RBF:
     info = task_info(task)
-    lo, hi = FEATURE_RANGE[task]
+    lo, hi = NORMALISATIONS[normalise]
     return make_rbf(info.low, info.high, n, rel_width, bias, lo, hi, cutoff)
 
 
 def q_grid(spec: RunSpec) -> RBF:
     """The SARSA feature grid of a (resolved) spec."""
-    return _grid(spec, spec.sarsa.rbf_per_dim, spec.sarsa.rel_width, spec.sarsa.bias)
+    return _grid(spec, spec.sarsa.rbf_per_dim, spec.sarsa.rel_width, spec.sarsa.bias,
+                 spec.sarsa.normalise)
 
 
-def _same_grid(spec: RunSpec, n: int, rel_width: float) -> bool:
-    return (n, rel_width) == (spec.sarsa.rbf_per_dim, spec.sarsa.rel_width)
+def _same_grid(spec: RunSpec, n: int, rel_width: float, normalise: str) -> bool:
+    s = spec.sarsa
+    return (n, rel_width, normalise) == (s.rbf_per_dim, s.rel_width, s.normalise)
 
 
 def _loop_config(spec: RunSpec, live: bool = False) -> LoopConfig:
@@ -760,8 +761,9 @@ def _loop_config(spec: RunSpec, live: bool = False) -> LoopConfig:
         elig_a=f(el.a), elig_step_decay=f(el.step_decay),
         elig_episode_decay=f(el.episode_decay),
         elig_state_only=spec.technique == "control_sharing",
-        h_shares_q_features=_same_grid(spec, spec.hhat.rbf_per_dim, spec.hhat.rel_width),
-        e_shares_q_features=_same_grid(spec, el.rbf_per_dim, el.rel_width),
+        h_shares_q_features=_same_grid(spec, spec.hhat.rbf_per_dim, spec.hhat.rel_width,
+                                       spec.hhat.normalise),
+        e_shares_q_features=_same_grid(spec, el.rbf_per_dim, el.rel_width, el.normalise),
     )
 
 
@@ -835,7 +837,7 @@ def _make_human(spec: RunSpec, cfg: LoopConfig, rbf_h: RBF, rbf_e: RBF,
     e_size = rbf_e.n_state if cfg.elig_state_only else cfg.n_actions * rbf_e.block
     model = Model(rbf_h=rbf_h, w_h=_hhat_weights(spec, rbf_h, cfg.n_actions),
                   knn=hhat.make_knn(cfg.n_actions, info.low, info.high,
-                                    _knn_capacity(cfg, live)))
+                                    _knn_capacity(cfg, live), k=spec.hhat.k))
     buf = make_credit_buffer(credit, info.obs_dim)
     slots = buf.t_start.shape[0]
     m = rbf_h.max_active if cfg.hhat_kind == hhat.LINEAR else 1  # Ĥ features per pending step
@@ -864,13 +866,14 @@ def _sample_features(spec: RunSpec, n_states: int,
         return np.zeros(n_states + 1, np.int64), np.zeros(1, np.int64), np.zeros(1)
     h = spec.hhat
     return _sample_features_cached(spec.task, spec.variant, h.rbf_per_dim, h.rel_width,
-                                   spec.sarsa.cutoff)
+                                   spec.sarsa.cutoff, h.normalise)
 
 
 @functools.lru_cache(maxsize=16)
 def _sample_features_cached(task: str, variant: str, n: int, rel_width: float,
-                            cutoff: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    rbf = _task_grid(task, n, rel_width, HHAT_BIAS, cutoff)
+                            cutoff: float, normalise: str
+                            ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    rbf = _task_grid(task, n, rel_width, HHAT_BIAS, cutoff, normalise)
     return rbf_rows(rbf, _agreement_sample(task, variant)[0])
 
 
@@ -957,8 +960,10 @@ def prepare(spec: RunSpec, *, live: bool = False) -> Engine:
     spec = resolve(spec)
     cfg = _loop_config(spec, live)
     rbf = q_grid(spec)
-    rbf_h = _grid(spec, spec.hhat.rbf_per_dim, spec.hhat.rel_width, HHAT_BIAS)
-    rbf_e = _grid(spec, spec.eligibility.rbf_per_dim, spec.eligibility.rel_width, 0.0)
+    rbf_h = _grid(spec, spec.hhat.rbf_per_dim, spec.hhat.rel_width, HHAT_BIAS,
+                  spec.hhat.normalise)
+    rbf_e = _grid(spec, spec.eligibility.rbf_per_dim, spec.eligibility.rel_width, 0.0,
+                  spec.eligibility.normalise)
     lr = make_learner(initial_weights(spec, rbf, cfg.n_actions), cfg.gamma * spec.sarsa.lam)
     hu = _make_human(spec, cfg, rbf_h, rbf_e, live)
     cur, nxt = (_make_work(spec, rbf, rbf_h, rbf_e, cfg.n_actions) for _ in range(2))

@@ -111,6 +111,12 @@ class ParamError(ValueError):
     def __init__(self, key: str, message: str) -> None:
         super().__init__(f"{key}: {message}")
         self.key, self.message = key, message
+NORMALISATIONS = {"symmetric": (-1.0, 1.0), "unit": (0.0, 1.0)}
+"""RBF grid normalisations: each state dimension mapped from its bounds to this interval
+(Knox's convention: [-1, 1] on the path of the mountain-car human models, [0, 1] the
+feature generator's default; docs/engine.md)."""
+NORMALISE = {"mountain_car": "symmetric", "cart_pole": "unit"}
+"""Task default of every grid's normalisation."""
 
 
 @dataclass(frozen=True)
@@ -149,6 +155,8 @@ class SarsaParams:
     cutoff: float = param(Range(0, 1, lo_open=True, hi_open=True),
                           "Gaussian kernels whose value is below this are treated as zero.",
                           default=1e-6)
+    normalise: str | None = param(tuple(NORMALISATIONS), '"symmetric" (state mapped to [-1, 1]) '
+                                  'or "unit" ([0, 1]) before the RBFs.', task=NORMALISE)
 
     def check(self) -> None:
         """No cross-field rule: every SARSA parameter is valid on its own."""
@@ -169,6 +177,10 @@ class HhatParams:
                                     task=MC_RBF)
     rel_width: float | None = param(POSITIVE, "relWidth of the linear model's RBFs.",
                                     task=MC_WIDTH)
+    k: int = param(Range(0, MAX_EPISODES), "Neighbours of the k-NN model (0: max(1, floor("
+                   "sqrt(N))) of its N samples).", default=0)
+    normalise: str | None = param(tuple(NORMALISATIONS), "Normalisation of the linear model's "
+                                  "RBF grid (as sarsa.normalise).", task=NORMALISE)
 
     def check(self) -> None:
         """No rule of its own; whether a fixed Ĥ needs a file depends on the technique."""
@@ -264,6 +276,16 @@ class TrainerParams:
     duty_on: float | None = _trainer(NON_NEGATIVE, "Active for duty_on seconds of every duty_on "
                                      "+ duty_off on the simulated clock (0: always on).")
     duty_off: float | None = _trainer(NON_NEGATIVE, "Off part of the duty cycle (seconds).")
+    habituation: float | None = _trainer(UNIT, "Policy-dependent feedback (MacGlashan et al. "
+                                         "2017): an approval is withheld with probability "
+                                         "habituation x the share of approvals among recent "
+                                         "judgements (0: off).")
+    habit_memory: float | None = _trainer(Range(1), "Judgements over which that share is a "
+                                          "moving average (rate 1/memory).")
+    budget_presses: int | None = _trainer(Range(0, INT64_MAX), "Most button presses in a run "
+                                          "(0: no limit); the trainer is then silent.")
+    budget_seconds: float | None = _trainer(NON_NEGATIVE, "Most simulated seconds of active "
+                                            "training in a run (0: no limit).")
     log: str | None = _trainer(None, 'Reward log to replay (preset "replay"): CSV or JSONL, '
                                "relative to the study file.")
 
@@ -312,6 +334,8 @@ class EligibilityParams:
                                     "features.", task=MC_RBF)
     rel_width: float | None = param(POSITIVE, "relWidth of the module's features.",
                                     task=MC_WIDTH)
+    normalise: str | None = param(tuple(NORMALISATIONS), "Normalisation of the module's RBF "
+                                  "grid (as sarsa.normalise).", task=NORMALISE)
 
     def check(self) -> None:
         """No cross-field rule: every eligibility parameter is valid on its own."""

@@ -19,7 +19,8 @@ BASE: dict[str, Any] = dict(
     drop_negative=0.0, max_presses=1, press2=0.5, press3=0.9, press_mode="separate",
     delay="fixed", delay_seconds=0.5, delay_lo=0.2, delay_hi=0.8, delay_shape=4.0,
     delay_scale=0.125, delay_median=0.5, delay_sigma=0.35, attend=1.0, min_gap=0.0,
-    fatigue_seconds=0.0, duty_on=0.0, duty_off=0.0, log="",
+    fatigue_seconds=0.0, duty_on=0.0, duty_off=0.0, log="", habituation=0.0, habit_memory=20.0,
+    budget_presses=0, budget_seconds=0.0,
 )
 """Every model parameter's value in the ``ideal`` preset; other presets change a few."""
 
@@ -39,6 +40,12 @@ PRESETS: dict[str, dict[str, Any]] = {
     "fatigued": dict(_TYPICAL, attend=0.5, fatigue_seconds=90.0),
     "positive-biased": dict(_TYPICAL, bias=0.1, drop_negative=0.7),
     "novice": dict(_TYPICAL, knowledge="partial", partial_episodes=20),
+    # calibrated (docs/calibration.md, reports/calibration/): fitted to the original human
+    # models' TAMER-only score and oracle agreement and to the paper's 8-minute session
+    "knox-h1": dict(_TYPICAL, knowledge="noisy", noise=0.4, attend=1.0, mistake=0.0),
+    "knox-h2": dict(_TYPICAL, knowledge="noisy", noise=0.4, attend=0.5, mistake=0.0),
+    # the longest cart-pole session among trainers pressing at most 3.5 times a second
+    "expert-cp": dict(_TYPICAL, attend=1.0, max_presses=1, delay_sigma=0.1),
     "replay": dict(delay="fixed", delay_seconds=0.5),
     "knox-handcoded": dict(delay="fixed", delay_seconds=0.5),
 }
