@@ -195,7 +195,10 @@ def prior_pairs(runs: pd.DataFrame) -> list[tuple[str, str]]:
     Two simultaneous conditions pair when every parameter (:func:`parameter_columns`:
     study, task, technique, trainer and its parameters, c_s, Ĥ, ...) is equal except the
     training window (``train_start``, ``train_episodes``), and both have training episodes.
+    A frame without the training-window columns has no pairs.
     """
+    if not {"mode", "train_start", "train_episodes"} <= set(runs.columns):
+        return []
     sim = runs[(runs["mode"] == "simultaneous") & (runs["train_episodes"] > 0)]
     conds = sim.drop_duplicates("condition")
     keys = [c for c in parameter_columns(conds) if c not in WINDOW]
