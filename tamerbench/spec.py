@@ -389,8 +389,14 @@ class RunSpec:
 
         A fixed Ĥ and a replay log enter by the SHA-256 of their file's content, not by
         their path, so the same study gives the same run ids in any checkout or on any node.
+        Parameters added after run ids were first issued (:data:`LATER_PARAMS`) enter only
+        when they differ from their resolved default, so earlier results keep their ids.
         """
         data = to_dict(resolve(self))
+        base = _default_dict(self.task, self.variant)
+        for table, name in LATER_PARAMS:
+            if data[table][name] == base[table][name]:
+                del data[table][name]
         if data["hhat"]["path"]:
             data["hhat"]["path"] = _file_digest(data["hhat"]["path"])
         if data["trainer"]["log"]:
@@ -452,6 +458,19 @@ def max_env_steps(spec: RunSpec) -> int:
     spec = resolve(spec)
     phase1 = spec.train_episodes if has_phase1(spec) else 0
     return (spec.episodes + phase1) * int(spec.max_steps or 0)
+
+
+LATER_PARAMS = (("sarsa", "normalise"), ("hhat", "k"), ("hhat", "normalise"),
+                ("eligibility", "normalise"), ("trainer", "habituation"),
+                ("trainer", "habit_memory"), ("trainer", "budget_presses"),
+                ("trainer", "budget_seconds"))
+"""(table, field) of the parameters added after the first run ids (see ``RunSpec.run_id``)."""
+
+
+@functools.lru_cache(maxsize=8)
+def _default_dict(task: str, variant: str) -> dict[str, Any]:
+    """The resolved default spec of a task and variant, as :func:`to_dict` gives it."""
+    return to_dict(resolve(RunSpec(task=task, variant=variant)))
 
 
 def _file_digest(path: str) -> str:

@@ -87,3 +87,16 @@ def test_replay_run_works_from_another_directory(tmp_path, monkeypatch):
     monkeypatch.chdir(elsewhere)
     out = run(load_study(folder / "s.toml").specs[0])
     assert out["feedback_events"].sum() == 2  # both logged events, from the study's folder
+
+
+def test_later_parameters_enter_the_run_id_only_off_their_default():
+    """Parameters added after the first run ids keep old ids at their defaults (spec.LATER_PARAMS)."""
+    from dataclasses import replace
+
+    from tamerbench.spec import HhatParams, RunSpec, SarsaParams
+
+    base = RunSpec(task="mountain_car", technique="tamer", hhat=HhatParams(kind="knn"))
+    same = replace(base, sarsa=SarsaParams(normalise="symmetric"), hhat=HhatParams(kind="knn", k=0))
+    assert same.run_id == base.run_id
+    assert replace(base, sarsa=SarsaParams(normalise="unit")).run_id != base.run_id
+    assert replace(base, hhat=HhatParams(kind="knn", k=1)).run_id != base.run_id
