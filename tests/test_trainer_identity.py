@@ -25,13 +25,15 @@ def test_resolved_preset_is_in_the_spec_and_the_columns():
 
 
 def test_runs_differing_only_in_a_presets_value_get_different_ids(monkeypatch):
-    spec = RunSpec(technique="tamer", trainer=TrainerParams(preset="typical"))
-    before = spec.run_id
+    def spec() -> RunSpec:  # a new run of the same study file (run_id is cached per object)
+        return RunSpec(technique="tamer", trainer=TrainerParams(preset="typical"))
+
+    before = spec().run_id
     monkeypatch.setitem(presets.PRESETS, "typical", dict(presets.PRESETS["typical"],
                                                          mistake=0.06))
-    assert spec.run_id != before
+    assert spec().run_id != before
     monkeypatch.undo()
-    assert spec.run_id == before
+    assert spec().run_id == before
 
 
 def test_specs_without_a_trainer_keep_their_unresolved_trainer():
