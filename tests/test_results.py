@@ -54,6 +54,7 @@ technique = ["action_biasing"]
 
 [[conditions]]
 technique = "sarsa"
+trainer.preset = "none"
 """
 
 DESIGN_COLUMNS = ["study", "condition", "run_id", "seed", "task", "variant", "technique", "mode",
