@@ -391,8 +391,8 @@ def test_warnings_for_unfinished_failed_and_other_version(study, tmp_path):
 def test_report_refuses_damaged_files_or_warns_with_skip_bad(tmp_path, capsys):
     from tamerbench import cli
 
-    study = parse_study(TEXT.replace("runs = 2", "runs = 4"), tmp_path)
-    store = fill(study, tmp_path / "out", which=set(range(7)))
+    study = parse_study(TEXT.replace("runs = 2", "runs = 8"), tmp_path)
+    store = fill(study, tmp_path / "out", which=set(range(15)))
     bad = damage(store.root, "truncated")
     out = tmp_path / "report"
     assert cli.main(["report", str(store.root), "--out", str(out)]) == 2
@@ -402,7 +402,7 @@ def test_report_refuses_damaged_files_or_warns_with_skip_bad(tmp_path, capsys):
     assert cli.main(["report", str(store.root), "--out", str(out), "--skip-bad"]) == 0
     err = capsys.readouterr().err
     assert "warning: 1 results file(s) fail verification" in err and bad.name in err
-    assert "warning: UNFINISHED: 6 of 8 runs" in err
+    assert "warning: UNFINISHED: 14 of 16 runs" in err
     md = (out / "report.md").read_text()
     top = md.split("## Methods")[0]
     assert "## Warnings: read these first" in top and bad.name in top and "UNFINISHED" in top
