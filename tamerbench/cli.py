@@ -1,4 +1,4 @@
-"""The ``tamerbench`` command: run | validate | report | oracle | bench.
+"""The ``tamerbench`` command: run | validate | report | oracle | bench | live.
 
 Exit codes: 0 success, 2 bad input (one-line reason on stderr), 1 any other failure.
 Each subcommand's work lives in its own module; this file only parses arguments.
@@ -64,11 +64,29 @@ def _add_bench(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(handler="tamerbench.bench:cli_bench")
 
 
+def _add_live(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("live", help="train an agent yourself in the browser (a local page)",
+                       description="Start a live training session and its local web page.")
+    p.add_argument("study", nargs="?", default=None,
+                   help="study file whose [study] and [defaults] set the run (optional)")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help="override a parameter, e.g. technique=control_sharing, cs=2, "
+                        "study.episodes=30 (repeatable)")
+    p.add_argument("--out", default="results", help="results root (default: results/)")
+    p.add_argument("--host", default="127.0.0.1", help="address to bind (default: 127.0.0.1)")
+    p.add_argument("--port", type=int, default=0, help="port (default: any free port)")
+    p.add_argument("--step-seconds", type=float, default=None,
+                   help="wall seconds each step is shown (default: credit.step_seconds, 0.2)")
+    p.add_argument("--no-browser", action="store_true", help="only print the page's address")
+    p.set_defaults(handler="tamerbench.live.command:cli_live")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``tamerbench`` command."""
     parser = argparse.ArgumentParser(prog="tamerbench", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
-    for add in (_add_run, _add_validate, _add_report, _add_oracle, _add_bench):
+    for add in (_add_run, _add_validate, _add_report, _add_oracle, _add_bench,
+                _add_live):
         add(sub)
     return parser
 
