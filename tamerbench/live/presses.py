@@ -67,10 +67,10 @@ class PressLog:
         self._lock = threading.Lock()
         self._presses: list[Press] = []
 
-    def add(self, make: Callable[[int], Press]) -> Press:
-        """Append the press ``make(seq)`` (built under the lock, so seq is arrival order)."""
+    def add(self, press: Press) -> Press:
+        """Append ``press`` with the next sequence number; returns it as stored."""
         with self._lock:
-            press = make(len(self._presses))
+            press = press._replace(seq=len(self._presses))
             self._presses.append(press)
             return press
 

@@ -9,6 +9,7 @@ with a wrong one, the answer is 403 and nothing else happens):
 - ``POST /api``: one command as a JSON object, ``Content-Type: application/json``, at most
   :data:`MAX_BODY` bytes: ``{"cmd": "press", "value": 1 | -1, "client_ms": <number>}``,
   ``{"cmd": "training", "on": true | false}``, ``{"cmd": "start"}``, ``{"cmd": "stop"}``.
+  A press after the session has ended is answered 409 (it is not recorded).
   A malformed or oversized message, an unknown command or a bad field is answered 400
   (413 when too large) with ``{"error": "..."}``, noted in the session (``session.json``,
   the page's error line, stderr) and changes nothing.
@@ -215,7 +216,8 @@ class Handler(BaseHTTPRequestHandler):
             msg = parse_command(self._body())
         except BadMessage as exc:
             return self._reject(exc)
-        self._send_json(HTTPStatus.OK, self._apply(msg))
+        reply = self._apply(msg)
+        self._send_json(HTTPStatus.OK if reply["ok"] else HTTPStatus.CONFLICT, reply)
 
     def _body(self) -> bytes:
         ctype = self.headers.get("Content-Type", "").split(";")[0].strip().lower()
@@ -241,6 +243,9 @@ class Handler(BaseHTTPRequestHandler):
         session, cmd = self.server.session, msg["cmd"]
         if cmd == "press":
             p = session.press(msg["value"], float(msg.get("client_ms", float("nan"))))
+            if p is None:
+                return {"ok": False, "error": "the session has ended; presses are no longer "
+                        "recorded"}
             return {"ok": True, "press": {k: (None if isinstance(v, float) and math.isnan(v)
                                               else v) for k, v in p._asdict().items()}}
         if cmd == "training":

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import datetime as dt
 import json
+import math
 import threading
 import time
 from collections.abc import Callable, Mapping
@@ -43,6 +44,8 @@ from tamerbench.study import Study
 
 SESSION_FILE = "session.json"
 PRESSES_FILE = "presses.csv"
+PRESS_WAIT = 5.0
+"""Longest a press waits for the next step to be shown (seconds)."""
 MAX_ERRORS = 1000
 """Rejected messages kept in ``session.json`` (the count is always exact)."""
 
@@ -76,6 +79,8 @@ class State:
     status: str = "ready"  # ready -> running -> stopping -> saved
     window: Window | None = None
     shown: Shown | None = None
+    computing: bool = False  # a window closed, the next step is not shown yet
+    delivered: int = 0  # presses handed to the learner
     training_enabled: bool = True
     switches: list[dict[str, Any]] = field(default_factory=list)
     errors: list[dict[str, Any]] = field(default_factory=list)
@@ -109,6 +114,7 @@ class Session:
         if not self.wall_seconds > 0:
             raise UserError(f"--step-seconds must be positive, got {self.wall_seconds}")
         self.lock = threading.Lock()
+        self.changed = threading.Condition(self.lock)
         self.state = State()
         self.log = PressLog()
         self.out = Broadcaster()
@@ -133,22 +139,28 @@ class Session:
 
     # --- commands (server threads) ----------------------------------------------------------
 
-    def press(self, value: int, client_ms: float) -> Press:
-        """Record a press of ``value`` (+1/-1) at this moment; returns it with its times."""
+    def press(self, value: int, client_ms: float) -> Press | None:
+        """Record a press of ``value`` (+1/-1) at this moment; returns it with its times.
+
+        Between the close of a step's window and the showing of the next step (while the
+        step is computed) the press waits for the next step, whose start it gets. Once the
+        session is being saved, presses are refused (``None``): every press accepted is
+        in the saved files.
+        """
         wall, mono = time.time(), time.monotonic()
-
-        def make(seq: int) -> Press:
-            with self.lock:
-                w, shown = self.state.window, self.state.shown
-                on = self.state.status == "running" and w is not None and shown is not None
-                if not on:
-                    return Press(seq, value, float("nan"), wall, mono - self.mono_start, 0, -1,
-                                 -1, False, client_ms)
+        with self.changed:
+            self.changed.wait_for(lambda: not self.state.computing, timeout=PRESS_WAIT)
+            w, shown = self.state.window, self.state.shown
+            if self.state.status in ("stopping", "saved"):
+                return None
+            if self.state.status != "running" or w is None or shown is None:
+                press = Press(0, value, float("nan"), wall, mono - self.mono_start, 0, -1, -1,
+                              False, client_ms)
+            else:
                 t = press_time(w, mono, self.wall_seconds, self.step_seconds)
-                return Press(seq, value, t, wall, mono - self.mono_start, shown.episode,
-                             shown.step, w.step, shown.training, client_ms)
-
-        return self.log.add(make)
+                press = Press(0, value, t, wall, mono - self.mono_start, shown.episode,
+                              shown.step, shown.global_step, shown.training, client_ms)
+            return self.log.add(press)
 
     def set_training(self, on: bool) -> None:
         """The start/stop training switch (takes effect from the next step shown)."""
@@ -203,7 +215,7 @@ class Session:
 
     def _main(self) -> None:
         try:
-            self.learner = LiveLearner(self.spec, self.log)
+            self.learner = LiveLearner(self.spec)
             self.out.publish(self.snapshot())
             self.started.wait()
             self._run()
@@ -244,10 +256,12 @@ class Session:
             return self.state.training_enabled
 
     def _show(self, shown: Shown) -> None:
-        with self.lock:
+        with self.changed:
             k = shown.global_step
             self.state.window = Window(k, step_start(k, self.step_seconds), time.monotonic())
             self.state.shown = shown
+            self.state.computing = False
+            self.changed.notify_all()
         self.out.publish({"type": "show", **shown._asdict(),
                           "t": step_start(shown.global_step, self.step_seconds)})
 
@@ -259,20 +273,26 @@ class Session:
         return self.stop_requested.wait(max(0.0, end - time.monotonic()))
 
     def _close_window(self) -> None:
-        """Presses from now on belong to the next step (at its start, until it is shown)."""
+        """Hand the window's presses to the learner; later ones wait for the next step."""
         with self.lock:
+            self.state.computing = True
             w = self.state.window
             assert w is not None
-            k = w.step + 1
-            self.state.window = Window(k, step_start(k, self.step_seconds), time.monotonic())
+            presses = self.log.presses()[self.state.delivered:]
+            self.state.delivered += len(presses)
+        t_end = step_start(w.step + 1, self.step_seconds)
+        events = [(p.time, float(p.value)) for p in presses if not math.isnan(p.time)]
+        assert all(t < t_end for t, _ in events)
         assert self.learner is not None
-        self.learner.deliver(step_start(w.step + 1, self.step_seconds))
+        self.learner.deliver(events)
 
     # --- writing ---------------------------------------------------------------------------
 
     def _finish(self) -> None:
-        with self.lock:
+        with self.changed:
             self.state.status = "stopping"
+            self.state.computing = False
+            self.changed.notify_all()
         try:
             self.log.save(self.folder, params.LOG_NAME, PRESSES_FILE)
             done = self.learner.completed() if self.learner is not None else 0
