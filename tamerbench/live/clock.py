@@ -36,15 +36,30 @@ def step_start(step: int, step_seconds: float) -> float:
     return step * step_seconds
 
 
+def window_end(step: int, step_seconds: float) -> float:
+    """End of step ``k``'s window as the replay trainer computes it: ``t_k + step_seconds``."""
+    return step_start(step, step_seconds) + step_seconds
+
+
+def window_low(step: int, step_seconds: float) -> float:
+    """The earliest time of step ``k``'s window that no earlier trainer call takes.
+
+    ``t_k``, unless ``t_{k-1} + step_seconds`` rounds above it (by an ulp), in which case
+    a press at ``t_k`` would already belong to step ``k - 1`` for the replay trainer.
+    """
+    t = step_start(step, step_seconds)
+    return max(t, window_end(step - 1, step_seconds)) if step > 0 else t
+
+
 def press_time(window: Window, wall: float, wall_seconds: float, step_seconds: float) -> float:
     """Simulated time of a press at wall time ``wall`` during ``window`` (module docstring).
 
-    The result ``t`` satisfies ``t_k <= t < t_k + step_seconds`` in floating point, the
-    test the replay trainer applies.
+    The result lies in ``[window_low(k), window_end(k))`` in floating point: the replay
+    trainer's call for step ``k`` takes it, and no other call does.
     """
     frac = (wall - window.wall_start) / wall_seconds
     t = window.t_start + step_seconds * min(max(frac, 0.0), 1.0)
-    end = window.t_start + step_seconds
+    end = window_end(window.step, step_seconds)
     if t >= end:
         t = math.nextafter(end, -math.inf)
-    return max(t, window.t_start)
+    return max(t, window_low(window.step, step_seconds))

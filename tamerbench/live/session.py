@@ -37,7 +37,7 @@ from tamerbench import results
 from tamerbench.errors import UserError
 from tamerbench.live import params
 from tamerbench.live.broadcast import Broadcaster
-from tamerbench.live.clock import Window, press_time, step_start
+from tamerbench.live.clock import Window, press_time, step_start, window_end
 from tamerbench.live.learner import LiveLearner, Shown
 from tamerbench.live.presses import Press, PressLog
 from tamerbench.study import Study
@@ -280,9 +280,9 @@ class Session:
             assert w is not None
             presses = self.log.presses()[self.state.delivered:]
             self.state.delivered += len(presses)
-        t_end = step_start(w.step + 1, self.step_seconds)
+        t_end = window_end(w.step, self.step_seconds)
         events = [(p.time, float(p.value)) for p in presses if not math.isnan(p.time)]
-        assert all(t < t_end for t, _ in events)
+        assert all(t < t_end for t, _ in events)  # the replay trainer's call for step k
         assert self.learner is not None
         self.learner.deliver(events)
 
