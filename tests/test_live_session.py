@@ -29,17 +29,21 @@ def drive(session, server, presses: int, stop_after: int | None = None) -> list[
     """Start the session and press +1/-1 (alternating in pairs) on training steps."""
     assert command(server, {"cmd": "start"})[0] == 200
     sent: list[dict] = []
+    stopped = False
     while not session.done.is_set():
         shown = session.state.shown
         if shown is not None and shown.training and len(sent) < presses:
             value = 1 if (len(sent) // 2) % 2 == 0 else -1
             status, data = command(server, {"cmd": "press", "value": value,
                                             "client_ms": float(len(sent))})
-            assert status == 200, data
-            sent.append(data["press"])
+            if status == 409:  # refused once the session is being saved: not recorded
+                assert stopped and "ended" in data["error"]
+            else:
+                assert status == 200, data
+                sent.append(data["press"])
         if stop_after is not None and len(sent) >= stop_after:
             command(server, {"cmd": "stop"})
-            stop_after = None
+            stopped, stop_after = True, None
         time.sleep(0.004)
     return sent
 

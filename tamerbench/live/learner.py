@@ -1,33 +1,58 @@
-"""The engine's learner, stepped from Python with a person's presses (placeholder).
+"""The engine's learner, stepped from Python with a person's presses.
 
-Waiting for the engine's public per-step API (branch ``engine``).
+The session's run is prepared by :func:`tamerbench.run.prepare` from the session's spec
+(``trainer.preset = "replay"`` of the session's own log, empty when the session starts)
+and stepped with :func:`tamerbench.run.begin_episode` / :func:`tamerbench.run.step`: the
+compiled step the study loop runs, nothing else. The presses of step ``k``'s window
+(:mod:`tamerbench.live.clock`) are queued with :func:`tamerbench.run.push_reward` just
+before step ``k`` is computed, and only if step ``k`` trains. That is what the replay
+trainer does with the saved log when it is called during step ``k``: it queues the events
+of ``[t_k, t_k + step_seconds)`` (counted as that episode's events and presses), which
+credit assignment first sees at the start of step ``k + 1`` (no press is at ``t_k``
+itself, :func:`tamerbench.live.clock.window_low`); a window of a step that does not train
+is skipped. So the saved study replays the session bit for bit.
+
+Training is decided per episode (the start/stop control of the page, applied at the next
+episode start), so that the episodes trained form one block ``train_start ..
+train_start + train_episodes - 1`` that a study can state: simultaneous mode trains the
+episodes of the spec's window while the control is on; switching it off ends training
+from the next episode on, for good. Sequential mode trains its phase-1 episodes; the
+control does not apply there.
 """
 
 from __future__ import annotations
 
+from dataclasses import replace
+from pathlib import Path
 from typing import Any, NamedTuple
 
-from tamerbench.live.presses import PressLog
+import numpy as np
+
+from tamerbench import run as engine_api
 from tamerbench.spec import RunSpec
+
+TECHNIQUES_ACTING_ON_HHAT = ("q_augmentation", "action_biasing", "control_sharing")
+"""Techniques whose action choice reads Ĥ (reward shaping changes Q only, §3.1)."""
 
 
 class Shown(NamedTuple):
     """The step the page shows: where it starts and what the agent does.
 
     Attributes:
-        episode: Episode in the loop's numbering (1-based; sequential phase-1 episodes
-            first), as the replay log's step mode counts it.
+        episode: Episode in the loop's numbering: phase-1 episodes of a sequential run,
+            else the counted episode (1-based).
         counted: Whether the episode is recorded (not sequential phase 1).
         episode_counted: Counted episode number (1-based), 0 in phase 1.
         step: Step of the episode (0-based).
         global_step: Step of the session: the simulated clock's step index.
         state: The state the step starts in.
-        action: The action taken.
-        beta: beta of the chosen action.
-        chooser: Which chose the action: "Q", "Ĥ" or "Q = Ĥ" (both agree).
+        action: The action the agent takes.
+        beta: β of the chosen action.
+        chooser: Which chose the action: ``"Q"``, ``"Ĥ"``, ``"Q = Ĥ"`` (both give it) or
+            ``"exploration"``.
         training: Whether training is on for this step.
         ret: The episode's return before this step.
-        labels: Credited samples Ĥ has learned so far in the session.
+        labels: Steps at which Ĥ learned (received a credited label) so far.
     """
 
     episode: int
@@ -44,13 +69,169 @@ class Shown(NamedTuple):
     labels: int
 
 
+def warm_up(spec: RunSpec) -> None:
+    """Compile (or load from numba's cache) every kernel a session calls, on a throwaway run.
+
+    So the first steps of the session are not held up by compiling.
+    """
+    e = engine_api.prepare(spec, live=True)
+    engine_api.begin_episode(e)
+    engine_api.push_reward(e, 0.1, 1.0)
+    engine_api.step(e, training=True)
+    engine_api.step(e, training=False)
+
+
+def chooser(technique: str, phase1: bool, action: int, q: np.ndarray, h: np.ndarray) -> str:
+    """Which of Q and Ĥ chose ``action`` (first index on ties, as the loop's argmax)."""
+    gq, gh = int(np.argmax(q)), int(np.argmax(h))
+    if phase1 or technique == "tamer":
+        return "Ĥ"
+    if technique not in TECHNIQUES_ACTING_ON_HHAT:
+        return "Q" if action == gq else "exploration"
+    if action == gq:
+        return "Q = Ĥ" if gh == gq else "Q"
+    return "Ĥ" if action == gh else "exploration"
+
+
 class LiveLearner:
-    """Not yet available: needs the engine's per-step API."""
+    """One run of the engine, one step at a time, with the person's presses."""
 
-    def __init__(self, spec: RunSpec, log: PressLog) -> None:
-        """Prepare the run of ``spec``."""
-        raise NotImplementedError("the engine's per-step API has not landed yet")
+    def __init__(self, spec: RunSpec, log_path: Path | None = None) -> None:
+        """Prepare the run of ``spec`` (``log_path``: its replay log, if given relative)."""
+        if log_path is not None:
+            spec = replace(spec, trainer=replace(spec.trainer, log=str(log_path)))
+        self.spec = spec
+        warm_up(spec)
+        self.engine = engine_api.prepare(spec, live=True)
+        self.simultaneous = self.engine.spec.mode == "simultaneous"
+        self.switch_on = True
+        self.block: list[int] = []  # counted episodes (1-based) that trained
+        self.block_over = False
+        self._training = False
+        self._events: list[tuple[float, float]] = []
+        self._ret = 0.0
+        self._step = 0
+        self._labels = 0
+        self._hhat = self._hhat_signature()
+        self._last_episode = 0
+        self._last_records: dict[str, Any] | None = None
 
-    def __getattr__(self, name: str) -> Any:
-        """Nothing else exists yet."""
-        raise NotImplementedError(name)
+    # --- what the session calls ------------------------------------------------------------
+
+    def episodes_left(self) -> bool:
+        """Whether another episode (phase 1 or counted) remains."""
+        e = self.engine
+        return e.phase1_left > 0 or e.episode < e.cfg.episodes
+
+    def begin_episode(self, switch_on: bool) -> Shown:
+        """Start the next episode; ``switch_on``: the page's training control."""
+        e = self.engine
+        self.switch_on = switch_on
+        engine_api.begin_episode(e)
+        self._training = self._episode_trains()
+        if self._training and not e.in_phase1:
+            self.block.append(e.episode + 1)
+        self._ret, self._step = 0.0, 0
+        return self._shown()
+
+    def deliver(self, events: list[tuple[float, float]]) -> None:
+        """The presses of the window that just closed, ``(simulated time, value)``."""
+        self._events.extend(events)
+
+    def step(self, switch_on: bool) -> tuple[dict[str, Any], Shown | None]:
+        """Compute the step shown; its readout and the next step (``None``: episode over)."""
+        e = self.engine
+        self.switch_on = switch_on
+        if self._training:  # the replay trainer reads a window only on training steps
+            for t, value in self._events:
+                engine_api.push_reward(e, t, value)
+        self._events.clear()
+        info = engine_api.step(e, training=self._training)
+        self._ret += info.reward
+        self._step += 1
+        sig = self._hhat_signature()
+        if not np.array_equal(sig, self._hhat):
+            self._labels += 1
+            self._hhat = sig
+        self._last_episode = info.episode
+        readout = {"episode": info.episode, "phase1": info.phase1, "step": info.step,
+                   "t": info.t, "action": info.action, "reward": info.reward,
+                   "beta": info.beta, "training": info.training, "done": info.done}
+        if info.done:
+            self._last_records = info.records
+            return readout, None
+        return readout, self._shown()
+
+    def end_episode(self) -> dict[str, Any]:
+        """The finished episode's summary (its records if counted)."""
+        rec = self._last_records
+        self._last_records = None
+        phase1 = rec is None
+        out: dict[str, Any] = {"episode": self._last_episode, "counted": not phase1,
+                               "training": self._training,
+                               "episode_counted": self.engine.episode, "labels": self._labels}
+        if rec is not None:
+            out.update({k: _plain(v) for k, v in rec.items()})
+        else:
+            out.update(reward=self._ret, steps=self._step, presses=None, mean_beta=None)
+        return out
+
+    def completed(self) -> int:
+        """Counted episodes finished."""
+        return int(self.engine.episode)
+
+    def records(self) -> dict[str, np.ndarray]:
+        """The records of the finished counted episodes (as :func:`tamerbench.run.run`'s)."""
+        n = self.completed()
+        return {k: np.asarray(v)[:n].copy()
+                for k, v in engine_api.records_dict(self.engine.records).items()}
+
+    def trained_window(self) -> tuple[int, int]:
+        """``(train_start, train_episodes)`` of the counted episodes that trained."""
+        if not self.block:
+            return self.engine.spec.train_start, 0
+        return self.block[0], len(self.block)
+
+    def hhat_weights(self) -> np.ndarray:
+        """Ĥ's linear weights now (a copy)."""
+        return engine_api.hhat_weights(self.engine)
+
+    # --- internals -------------------------------------------------------------------------
+
+    def _episode_trains(self) -> bool:
+        """Training of the episode just begun (module docstring)."""
+        e = self.engine
+        if e.in_phase1 or not self.simultaneous:
+            return bool(e.in_phase1)
+        in_window = engine_api.default_training(e)
+        trains = in_window and self.switch_on and not self.block_over
+        if self.block and not trains:
+            self.block_over = True
+        return trains
+
+    def _hhat_signature(self) -> np.ndarray:
+        """What changes when Ĥ learns: its weights (linear) or its sample counts (k-NN)."""
+        if self.engine.spec.hhat.kind == "knn":
+            return self.engine.human.model.knn.count.copy()
+        return engine_api.hhat_weights(self.engine)
+
+    def _shown(self) -> Shown:
+        e = self.engine
+        p = e.progress
+        assert p is not None
+        cur, a = e.cur, int(p.action)
+        counted = not e.in_phase1
+        episode = (e.cfg.train_episodes - e.phase1_left + 1) if e.in_phase1 else e.episode + 1
+        return Shown(episode=episode, counted=counted,
+                     episode_counted=e.episode + 1 if counted else 0, step=self._step,
+                     global_step=int(e.human.feedback.clock[0]),
+                     state=[float(x) for x in cur.state], action=a,
+                     beta=float(cur.betas[a]),
+                     chooser=chooser(e.spec.technique, e.in_phase1, a, cur.q, cur.h),
+                     training=self._training, ret=self._ret, labels=self._labels)
+
+
+def _plain(v: Any) -> Any:
+    """A JSON-friendly scalar (NaN -> None)."""
+    v = v.item() if hasattr(v, "item") else v
+    return None if isinstance(v, float) and v != v else v

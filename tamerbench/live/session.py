@@ -76,7 +76,7 @@ class Config:
 class State:
     """What the command handlers read and change (under :attr:`Session.lock`)."""
 
-    status: str = "ready"  # ready -> running -> stopping -> saved
+    status: str = "preparing"  # preparing -> ready -> running -> stopping -> saved
     window: Window | None = None
     shown: Shown | None = None
     computing: bool = False  # a window closed, the next step is not shown yet
@@ -163,7 +163,7 @@ class Session:
             return self.log.add(press)
 
     def set_training(self, on: bool) -> None:
-        """The start/stop training switch (takes effect from the next step shown)."""
+        """The start/stop training control (applies from the next episode on)."""
         with self.lock:
             self.state.training_enabled = on
             w = self.state.window
@@ -215,8 +215,8 @@ class Session:
 
     def _main(self) -> None:
         try:
-            self.learner = LiveLearner(self.spec)
-            self.out.publish(self.snapshot())
+            self.learner = LiveLearner(self.spec, self.folder / params.LOG_NAME)
+            self._set_status("ready")
             self.started.wait()
             self._run()
         except Exception as exc:  # the session still writes what it has
@@ -308,7 +308,7 @@ class Session:
         """The completed episodes as a one-run study: study.toml, manifest, run file."""
         assert self.learner is not None
         text = params.completed_text(self.config.header, self.config.defaults, self.spec,
-                                     episodes)
+                                     episodes, self.learner.trained_window())
         self._write_text(params.STUDY_NAME, text)
         study = params.parse_study(text, self.folder, str(self.folder / params.STUDY_NAME))
         study = Study(**{**study.__dict__, "path": self.folder / params.STUDY_NAME})
