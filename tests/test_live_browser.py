@@ -54,14 +54,10 @@ def test_browser_session_trains_saves_and_replays(tmp_path):
     # results folder and log are written and load
     frame = results.load(session.folder)
     assert len(frame) == shown_rows == 3
-    assert frame["presses"].sum() == len(got) - sum(p.time >= _end(session) for p in got)
+    assert frame["presses"].sum() == frame["feedback_events"].sum() == len(got)
     _, rows = load_log(session.folder / params.LOG_NAME)
     assert rows[:, 2].tolist() == pressed
     # the replay reproduces the run
     assert_same_records(frame, replay_records(session.folder))
     assert np.all(frame["training"].to_numpy() == [True, True, False])
 
-
-def _end(session) -> float:
-    """Simulated time at which the last training episode's trainer calls ended."""
-    return np.inf

@@ -37,7 +37,8 @@ def drive(session, server, presses: int, stop_after: int | None = None) -> list[
             status, data = command(server, {"cmd": "press", "value": value,
                                             "client_ms": float(len(sent))})
             if status == 409:  # refused once the session is being saved: not recorded
-                assert stopped and "ended" in data["error"]
+                assert "ended" in data["error"] and (stopped or session.done.is_set()
+                                                     or session.state.status != "running")
             else:
                 assert status == 200, data
                 sent.append(data["press"])

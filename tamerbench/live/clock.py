@@ -9,13 +9,13 @@ simulated time
 
     t = t_k + step_seconds * (w - W_k) / wall_seconds,
 
-clamped into the step's window (strictly after ``t_k``: :func:`window_low`). The stepping
+clamped into the step's window (:func:`window_low`, :func:`window_end`). The stepping
 thread computes step ``k`` only after its
 window has closed, so every press of the window is in the log before the replay trainer
 reads the window (:func:`tamerbench.trainers.replay.replay_emit` takes the events of
 ``[t_k, t_k + step_seconds)`` when it is called for step ``k``). A press received after
 step ``k``'s window closed and before step ``k + 1`` is shown belongs to step ``k + 1``, at
-its start (just after ``t_{k+1}``).
+its start ``t_{k+1}``.
 """
 
 from __future__ import annotations
@@ -43,18 +43,13 @@ def window_end(step: int, step_seconds: float) -> float:
 
 
 def window_low(step: int, step_seconds: float) -> float:
-    """The earliest time a press of step ``k`` gets: just after ``t_k``.
+    """The earliest time a press of step ``k`` gets.
 
-    Strictly after ``t_k``, so that credit assignment, which takes the events due by a
-    step's start, first sees a press of step ``k`` at step ``k + 1``'s start whether it was
-    queued before step ``k`` (live) or during it (replay); and not before
-    ``t_{k-1} + step_seconds`` (which can round above ``t_k``), so that the replay
-    trainer's call for step ``k - 1`` does not take it.
+    ``t_k``, unless ``t_{k-1} + step_seconds`` rounds above it (by an ulp): the replay
+    trainer's call for step ``k - 1`` would take a press at ``t_k`` then.
     """
     t = step_start(step, step_seconds)
-    if step > 0:
-        t = max(t, window_end(step - 1, step_seconds))
-    return math.nextafter(t, math.inf)
+    return max(t, window_end(step - 1, step_seconds)) if step > 0 else t
 
 
 def press_time(window: Window, wall: float, wall_seconds: float, step_seconds: float) -> float:

@@ -4,13 +4,12 @@ The session's run is prepared by :func:`tamerbench.run.prepare` from the session
 (``trainer.preset = "replay"`` of the session's own log, empty when the session starts)
 and stepped with :func:`tamerbench.run.begin_episode` / :func:`tamerbench.run.step`: the
 compiled step the study loop runs, nothing else. The presses of step ``k``'s window
-(:mod:`tamerbench.live.clock`) are queued with :func:`tamerbench.run.push_reward` just
-before step ``k`` is computed, and only if step ``k`` trains. That is what the replay
-trainer does with the saved log when it is called during step ``k``: it queues the events
-of ``[t_k, t_k + step_seconds)`` (counted as that episode's events and presses), which
-credit assignment first sees at the start of step ``k + 1`` (no press is at ``t_k``
-itself, :func:`tamerbench.live.clock.window_low`); a window of a step that does not train
-is skipped. So the saved study replays the session bit for bit.
+(:mod:`tamerbench.live.clock`) are handed over with :func:`tamerbench.run.push_reward`
+just before step ``k`` is computed; the step queues them where a trainer emits, exactly as
+the replay trainer queues the events of ``[t_k, t_k + step_seconds)`` of the saved log
+when it is called during step ``k`` (one event and one press each, of that episode), and
+drops them if step ``k`` does not train, as the replay trainer skips such a window. So the
+saved study replays the session bit for bit.
 
 Training is decided per episode (the start/stop control of the page, applied at the next
 episode start), so that the episodes trained form one block ``train_start ..
@@ -142,9 +141,8 @@ class LiveLearner:
         """Compute the step shown; its readout and the next step (``None``: episode over)."""
         e = self.engine
         self.switch_on = switch_on
-        if self._training:  # the replay trainer reads a window only on training steps
-            for t, value in self._events:
-                engine_api.push_reward(e, t, value)
+        for t, value in self._events:  # the step drops them if it does not train
+            engine_api.push_reward(e, t, value)
         self._events.clear()
         info = engine_api.step(e, training=self._training)
         self._ret += info.reward

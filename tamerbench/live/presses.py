@@ -21,7 +21,7 @@ from typing import IO, NamedTuple
 
 import numpy as np
 
-from tamerbench.results import atomic_write
+from tamerbench.atomic import atomic_write
 from tamerbench.trainers.core import LOG_COLUMNS, REPLAY_TIME
 from tamerbench.trainers.replay import write_log
 
@@ -100,7 +100,7 @@ class PressLog:
         w.writerow(COLUMNS)
         for p in self.presses():
             w.writerow([_cell(v) for v in p])
-        atomic_write(folder / presses_name, lambda fh: fh.write(text.getvalue().encode()))
+        atomic_write(folder / presses_name, text.getvalue())
 
 
 def _cell(v: object) -> str:

@@ -9,7 +9,8 @@ with a wrong one, the answer is 403 and nothing else happens):
 - ``POST /api``: one command as a JSON object, ``Content-Type: application/json``, at most
   :data:`MAX_BODY` bytes: ``{"cmd": "press", "value": 1 | -1, "client_ms": <number>}``,
   ``{"cmd": "training", "on": true | false}``, ``{"cmd": "start"}``, ``{"cmd": "stop"}``.
-  A press after the session has ended is answered 409 (it is not recorded).
+  A press is refused (not recorded) with 409 once the session is being saved and with
+  429 beyond ``MAX_PRESSES_PER_STEP`` presses in one step.
   A malformed or oversized message, an unknown command or a bad field is answered 400
   (413 when too large) with ``{"error": "..."}``, noted in the session (``session.json``,
   the page's error line, stderr) and changes nothing.
@@ -32,7 +33,7 @@ from pathlib import Path
 from typing import Any
 from urllib.parse import parse_qs, urlsplit
 
-from tamerbench.live.session import Session
+from tamerbench.live.session import Refused, Session
 
 PAGE_DIR = Path(__file__).with_name("page")
 STATIC = {"live.js": "text/javascript; charset=utf-8", "live.css": "text/css; charset=utf-8"}
@@ -216,8 +217,11 @@ class Handler(BaseHTTPRequestHandler):
             msg = parse_command(self._body())
         except BadMessage as exc:
             return self._reject(exc)
-        reply = self._apply(msg)
-        self._send_json(HTTPStatus.OK if reply["ok"] else HTTPStatus.CONFLICT, reply)
+        try:
+            reply = self._apply(msg)
+        except Refused as exc:
+            return self._reject(BadMessage(str(exc), HTTPStatus(exc.status)))
+        self._send_json(HTTPStatus.OK, reply)
 
     def _body(self) -> bytes:
         ctype = self.headers.get("Content-Type", "").split(";")[0].strip().lower()
@@ -243,9 +247,6 @@ class Handler(BaseHTTPRequestHandler):
         session, cmd = self.server.session, msg["cmd"]
         if cmd == "press":
             p = session.press(msg["value"], float(msg.get("client_ms", float("nan"))))
-            if p is None:
-                return {"ok": False, "error": "the session has ended; presses are no longer "
-                        "recorded"}
             return {"ok": True, "press": {k: (None if isinstance(v, float) and math.isnan(v)
                                               else v) for k, v in p._asdict().items()}}
         if cmd == "training":

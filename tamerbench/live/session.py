@@ -34,6 +34,7 @@ from pathlib import Path
 from typing import Any
 
 from tamerbench import results
+from tamerbench.atomic import atomic_write
 from tamerbench.errors import UserError
 from tamerbench.live import params
 from tamerbench.live.broadcast import Broadcaster
@@ -44,6 +45,8 @@ from tamerbench.study import Study
 
 SESSION_FILE = "session.json"
 PRESSES_FILE = "presses.csv"
+MAX_PRESSES_PER_STEP = 32
+"""Most presses a step takes (a person manages a few; the learner takes at most 256)."""
 PRESS_WAIT = 5.0
 """Longest a press waits for the next step to be shown (seconds)."""
 MAX_ERRORS = 1000
@@ -52,6 +55,14 @@ MAX_ERRORS = 1000
 
 def _utc(t: float) -> str:
     return dt.datetime.fromtimestamp(t, dt.UTC).isoformat(timespec="milliseconds")
+
+
+class Refused(Exception):
+    """A command the session will not carry out now; ``status`` is the HTTP answer."""
+
+    def __init__(self, why: str, status: int) -> None:
+        super().__init__(why)
+        self.status = status
 
 
 @dataclass
@@ -81,6 +92,7 @@ class State:
     shown: Shown | None = None
     computing: bool = False  # a window closed, the next step is not shown yet
     delivered: int = 0  # presses handed to the learner
+    step_presses: dict[int, int] = field(default_factory=dict)  # presses of the shown step
     training_enabled: bool = True
     switches: list[dict[str, Any]] = field(default_factory=list)
     errors: list[dict[str, Any]] = field(default_factory=list)
@@ -135,28 +147,34 @@ class Session:
         return params.validate(text, self.folder, str(self.folder / params.STUDY_NAME))
 
     def _write_text(self, name: str, text: str) -> None:
-        results.atomic_write(self.folder / name, lambda fh: fh.write(text.encode()))
+        atomic_write(self.folder / name, text)
 
     # --- commands (server threads) ----------------------------------------------------------
 
-    def press(self, value: int, client_ms: float) -> Press | None:
+    def press(self, value: int, client_ms: float) -> Press:
         """Record a press of ``value`` (+1/-1) at this moment; returns it with its times.
 
         Between the close of a step's window and the showing of the next step (while the
-        step is computed) the press waits for the next step, whose start it gets. Once the
-        session is being saved, presses are refused (``None``): every press accepted is
-        in the saved files.
+        step is computed) the press waits for the next step, whose start it gets.
+
+        Raises:
+            Refused: the session is being saved (every press accepted is in the saved
+                files), or the step already has :data:`MAX_PRESSES_PER_STEP` presses.
         """
         wall, mono = time.time(), time.monotonic()
         with self.changed:
             self.changed.wait_for(lambda: not self.state.computing, timeout=PRESS_WAIT)
             w, shown = self.state.window, self.state.shown
             if self.state.status in ("stopping", "saved"):
-                return None
+                raise Refused("the session has ended; presses are no longer recorded", 409)
             if self.state.status != "running" or w is None or shown is None:
                 press = Press(0, value, float("nan"), wall, mono - self.mono_start, 0, -1, -1,
                               False, client_ms)
             else:
+                if self.state.step_presses.get(w.step, 0) >= MAX_PRESSES_PER_STEP:
+                    raise Refused(f"more than {MAX_PRESSES_PER_STEP} presses in one step; "
+                                  "press refused", 429)
+                self.state.step_presses = {w.step: self.state.step_presses.get(w.step, 0) + 1}
                 t = press_time(w, mono, self.wall_seconds, self.step_seconds)
                 press = Press(0, value, t, wall, mono - self.mono_start, shown.episode,
                               shown.step, shown.global_step, shown.training, client_ms)
@@ -166,9 +184,11 @@ class Session:
         """The start/stop training control (applies from the next episode on)."""
         with self.lock:
             self.state.training_enabled = on
-            w = self.state.window
+            shown = self.state.shown
             self.state.switches.append({"on": on, "wall_time": time.time(),
-                                        "global_step": w.step + 1 if w else 0})
+                                        "episode": shown.episode if shown else 0,
+                                        "step": shown.step if shown else -1})
+        self.out.publish(self.snapshot())
 
     def start(self) -> None:
         """Start stepping (idempotent)."""
@@ -200,6 +220,7 @@ class Session:
                     "train_episodes": self.spec.train_episodes,
                     "wall_seconds": self.wall_seconds, "step_seconds": self.step_seconds,
                     "training_enabled": self.state.training_enabled,
+                    "training_over": bool(self.learner and self.learner.block_over),
                     "presses": len(self.log.presses()), "folder": str(self.folder)}
 
     # --- the stepping thread ---------------------------------------------------------------

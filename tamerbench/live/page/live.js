@@ -61,7 +61,7 @@ document.addEventListener("keydown", (e) => {
   if (e.repeat || e.ctrlKey || e.metaKey || e.altKey) { return; }
   if (KEYS_PLUS.has(e.key)) { press(1); }
   else if (KEYS_MINUS.has(e.key)) { press(-1); }
-  else if (e.key === "t" || e.key === "T") { setTraining(!live.training); }
+  else if (e.key === "t" || e.key === "T") { if (!$("training").disabled) { setTraining(!live.training); } }
   else if (e.key === " ") { send({ cmd: "start" }); }
   else { return; }
   e.preventDefault();
@@ -88,6 +88,12 @@ function onStatus(m) {
   const b = $("training");
   b.textContent = `Training: ${m.training_enabled ? "on" : "off"}`;
   b.classList.toggle("off", !m.training_enabled);
+  b.disabled = m.mode !== "simultaneous" || m.training_over;
+  $("hint").textContent = m.mode !== "simultaneous"
+    ? `sequential: the first ${m.train_episodes} episodes train a TAMER-only agent`
+    : (m.training_over ? "training is over for this session"
+      : "the training control applies from the next episode; switched off after " +
+        "training, training is over");
   $("start").disabled = m.status !== "ready";
 }
 
