@@ -21,7 +21,7 @@ PACKAGE = Path(__file__).resolve().parent
 #: Package files and folders (relative paths) that compiled code never reads; the test
 #: ``test_uncompiled_modules_hold_no_compiled_code`` checks that none of them uses numba.
 UNCOMPILED = ("report", "cli.py", "study.py", "results.py", "execute.py", "progress.py",
-              "bench.py", "atomic.py", "gym_ids.py")
+              "bench.py", "atomic.py", "gym_ids.py", "live")
 
 
 def _seen_by_compiled_code(rel: str) -> bool:

@@ -114,6 +114,8 @@ class LiveLearner:
         self._hhat = self._hhat_signature()
         self._last_episode = 0
         self._last_records: dict[str, Any] | None = None
+        #: A linear Ĥ's weights at the end of the last counted episode (None before).
+        self.hhat_at_end: np.ndarray | None = None
 
     # --- what the session calls ------------------------------------------------------------
 
@@ -157,6 +159,8 @@ class LiveLearner:
                    "beta": info.beta, "training": info.training, "done": info.done}
         if info.done:
             self._last_records = info.records
+            if info.records is not None and self.engine.spec.hhat.kind == "linear":
+                self.hhat_at_end = engine_api.hhat_weights(e)  # of the last counted episode
             return readout, None
         return readout, self._shown()
 

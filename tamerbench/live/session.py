@@ -13,6 +13,8 @@ What a session leaves in ``<out>/<name>/`` (docs/live.md):
 - ``reward-log.csv``, ``presses.csv``: the reward log and every press (:mod:`.presses`);
 - ``manifest.json`` and ``runs/<run_id>.parquet``: the results store of the completed
   episodes (:mod:`tamerbench.results`), with the trainer's diagnostics columns;
+- ``hhat.model``: a linear Ĥ's weights after the last completed episode, a JSON array in
+  the format of the original human models (``hhat.kind = "fixed"`` reads it);
 - ``session.json``: wall-clock facts of the session (start, end, step rates, how it ended,
   the training switches and every rejected message).
 
@@ -45,6 +47,8 @@ from tamerbench.study import Study
 
 SESSION_FILE = "session.json"
 PRESSES_FILE = "presses.csv"
+HHAT_FILE = "hhat.model"
+"""A linear Ĥ's weights after the last completed episode (the original human models' format)."""
 MAX_PRESSES_PER_STEP = 32
 """Most presses a step takes (a person manages a few; the learner takes at most 256)."""
 PRESS_WAIT = 5.0
@@ -338,6 +342,9 @@ class Session:
                     ended_by=self.ended_by)
         self.records = self.learner.records()
         store.write(study.specs[0], self.records)
+        if self.learner.hhat_at_end is not None:
+            weights = json.dumps([float(x) for x in self.learner.hhat_at_end])
+            atomic_write(self.folder / HHAT_FILE, weights + "\n")
         store.finish("complete" if self.ended_by == "last episode" else "interrupted")
 
     def _write_session(self, episodes: int) -> None:
