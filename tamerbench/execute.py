@@ -283,6 +283,10 @@ def _execute(pending: list[RunSpec], sink: _Sink, backend: str, run_fn: RunFn | 
         if backend == "serial":
             _run_serial(pending, sink, run_fn)
         else:
+            if run_fn is None:  # compile once here; the workers then load numba's cache
+                from tamerbench.run import warm_cache
+
+                warm_cache(pending)
             _run_ray(batches(pending, slots), sink, run_fn, slots if strict else 2 * slots)
         status = "failed" if sink.failures else "complete"
     except Exception:

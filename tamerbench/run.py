@@ -29,6 +29,7 @@ so e.g. a technique that explores differently does not shift the start states.
 from __future__ import annotations
 
 import functools
+from collections.abc import Iterable
 from dataclasses import dataclass, replace
 from typing import NamedTuple
 
@@ -1045,6 +1046,26 @@ def _q_table(rbf: RBF, lr: Learner, n_actions: int, points: np.ndarray) -> np.nd
         k = rbf_active(rbf, points[i], idx, val)
         q_values(lr, rbf.block, rbf.n_state, rbf.bias, n_actions, idx, val, k, out[i])
     return out
+
+
+def warm_cache(specs: Iterable[RunSpec]) -> int:
+    """Compile (or load from numba's disk cache) what ``specs`` run; returns runs made.
+
+    Runs a one-episode copy (at most one training episode) of one spec per distinct shape
+    (task, variant, technique family, mode, Ĥ kind, trainer preset, credit density): the
+    loop itself is one specialisation for every run, but the code called from Python around
+    it (oracles, partial knowledge, delay densities, the k-NN model) depends on the shape.
+    The execution driver calls it before dispatching, so Ray workers load the cache instead
+    of all compiling the same kernels at once.
+    """
+    shapes: dict[tuple, RunSpec] = {}
+    for spec in specs:
+        key = (spec.task, spec.variant, spec.technique == "sarsa", spec.mode, spec.hhat.kind,
+               spec.trainer.preset, spec.trainer.knowledge, spec.credit.density)
+        shapes.setdefault(key, spec)
+    for spec in shapes.values():
+        run(replace(spec, episodes=1, train_episodes=min(spec.train_episodes, 1)))
+    return len(shapes)
 
 
 # ----------------------------------------------------------------------------- stepping

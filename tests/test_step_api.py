@@ -1,6 +1,7 @@
 """The public run API: prepare/execute/weights, and stepping a prepared run from Python."""
 
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -139,3 +140,13 @@ def test_push_reward_needs_a_live_run_with_a_learnable_hhat():
     engine = prepare(SPECS["sim-cs"], live=True)
     with pytest.raises(ValueError, match="finite"):
         push_reward(engine, float("nan"), 1.0)
+
+
+def test_warm_cache_runs_one_short_run_per_shape():
+    from tamerbench.run import warm_cache
+    from tamerbench.study import load_study
+
+    study = Path(__file__).resolve().parents[1] / "studies" / "quickstart.toml"
+    specs = load_study(study).specs  # SARSA-only and three Ĥ techniques
+    assert warm_cache(specs) == 2
+    assert warm_cache([]) == 0
