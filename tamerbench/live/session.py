@@ -114,7 +114,9 @@ class Session:
         """
         self.config = config
         stamp = dt.datetime.now(dt.UTC).strftime("%Y%m%d-%H%M%S")
-        self.name = f"{config.header['name']}-live-{stamp}"
+        base = str(config.header["name"])
+        self.name = f"{base}-{stamp}" if base.startswith("live") else f"{base}-live-{stamp}"
+        config.header["name"] = self.name  # the saved study is named as its folder
         self.folder = Path(config.out) / self.name
         self.folder.mkdir(parents=True, exist_ok=False)
         try:
