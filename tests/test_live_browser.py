@@ -23,20 +23,21 @@ def test_browser_session_trains_saves_and_replays(tmp_path):
     session = make_session(tmp_path, wall=0.03)
     with browser_page() as page, serving(session, launch=True) as server:
         page.goto(page_url(server))
-        page.wait_for_function("window.live && window.live.status === 'ready'", timeout=120_000)
+        page.wait_for_function("() => window.live && window.live.status === 'ready'",
+                               timeout=120_000)
         assert page.locator("canvas#task").is_visible()
         page.click("#start")
-        page.wait_for_function("window.live.shown && window.live.shown.training",
+        page.wait_for_function("() => window.live.shown && window.live.shown.training",
                                timeout=30_000)
         pressed = []
         while len(pressed) < 24 and not session.done.is_set():
-            if page.evaluate("window.live.shown.training"):
+            if page.evaluate("() => window.live.shown.training"):
                 key = KEYS[len(pressed) % len(KEYS)]
                 page.keyboard.press(key)
                 pressed.append(VALUES[key])
             time.sleep(0.05)
-        page.wait_for_function(f"window.live.acked === {len(pressed)}", timeout=10_000)
-        page.wait_for_function("window.live.ended === true", timeout=120_000)
+        page.wait_for_function(f"() => window.live.acked === {len(pressed)}", timeout=10_000)
+        page.wait_for_function("() => window.live.ended === true", timeout=120_000)
         labels = int(page.locator("#labels").inner_text())
         shown_rows = page.locator("#episodes tbody tr").count()
         assert page.console_errors == []
