@@ -606,6 +606,10 @@ def _execute(pending: list[Item], sink: _Sink, backend: str, run_fn: RunFn | Non
         if backend == "serial":
             _run_serial(pending, sink, run_fn)
         else:
+            if run_fn is None:  # compile once here; the workers then load numba's cache
+                from tamerbench.run import warm_cache
+
+                warm_cache(s for _, s in pending)
             groups = _groups([max_env_steps(s) for _, s in pending], slots, TASK_SECONDS,
                              STEPS_PER_SECOND)
             _run_ray([[pending[i] for i in g] for g in groups], sink, run_fn,
