@@ -85,14 +85,3 @@ def kernel(fn: Callable[..., Any] | None = None, **options: Any) -> Any:
 def runtime(fn: Callable[..., Any]) -> Any:
     """``njit(cache=True)`` with numba's runtime on, even when called from a kernel."""
     return njit(cache=True, _nrt=True)(fn)
-
-
-def _plain(x: Any) -> Any:
-    return x
-
-
-#: ``plain(x)`` is ``x`` typed as a plain run-time value. Numba compiles a function once
-#: per *literal* argument: a kernel called once with the constant ``True`` (or ``-1``) and
-#: once with a variable is compiled twice, callees included. Wrap such constants in
-#: ``plain`` at the call site (``tests/test_numba_cache.py`` checks the loop for it).
-plain = kernel(_plain)

@@ -29,7 +29,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from tamerbench._jit import kernel, plain, runtime
+from tamerbench._jit import kernel, runtime
 from tamerbench.features import RBF, sa_value, sa_values
 
 NONE = 0
@@ -281,7 +281,7 @@ def _search(m: KnnModel, a: int) -> int:
     if n == 0:
         return 0
     k = knn_k(n)
-    size = _scan_tail(m.points[a], m.n_tree[a], n, m.query, m.heap_d, m.heap_i, plain(0), k)
+    size = _scan_tail(m.points[a], m.n_tree[a], n, m.query, m.heap_d, m.heap_i, 0 * k, k)
     if m.n_tree[a] > 0:
         size = _tree_search(m.points[a], m.order[a], m.split_dim[a], m.split_val[a],
                             m.box_lo[a], m.box_hi[a], m.n_tree[a], m.leaf_size, m.query,

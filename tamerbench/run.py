@@ -36,7 +36,7 @@ from typing import NamedTuple
 import numpy as np
 
 from tamerbench import combine, hhat, sarsa
-from tamerbench._jit import kernel, plain, runtime
+from tamerbench._jit import kernel, runtime
 from tamerbench.credit import (
     NOT_READY,
     SAMPLE,
@@ -304,7 +304,8 @@ def _eligibility_betas(cfg: LoopConfig, inf: Influence, wk: Work) -> None:
         ek = rbf_active(inf.rbf_e, wk.state, eidx, evl)
     wk.k[2] = ek
     if cfg.elig_state_only:
-        wk.betas[:] = combine.elig_beta(inf.elig, eidx, evl, ek, cfg.cs, plain(0))
+        # offset 0 as a run-time int: a literal 0 would compile elig_beta a second time
+        wk.betas[:] = combine.elig_beta(inf.elig, eidx, evl, ek, cfg.cs, 0 * inf.rbf_e.block)
         return
     for a in range(cfg.n_actions):
         wk.betas[a] = combine.elig_beta(inf.elig, eidx, evl, ek, cfg.cs, a * inf.rbf_e.block)
@@ -363,7 +364,7 @@ def _human_before(cfg: LoopConfig, md: Model, fb: Feedback, wk: Work, action: in
         if not np.isnan(share):
             fb.credit_log[0] += share
             fb.credit_log[1] += 1.0
-    _learn_ready(cfg, md, fb, t_now, plain(False))
+    _learn_ready(cfg, md, fb, t_now, cfg.n_actions < 0)  # False, not a literal (docs/engine.md)
     index = credit_push_step(fb.buf, wk.state, action, t_now, training)
     if training and cfg.hhat_kind == hhat.LINEAR:  # keep the step's features for its sample
         slot = index % fb.step_k.shape[0]
@@ -448,7 +449,8 @@ def _begin(cfg: LoopConfig, tech: int, rbf: RBF, lr: Learner, md: Model, inf: In
     _observe(cfg, rbf, lr, cur.state, cur.idx, cur.val, cur.k, cur.q, cur.slope)
     if cfg.hhat_kind != hhat.NONE:
         _observe_human(cfg, md, inf, cur, beta_ep)
-    a = combine.select_action_betas(tech, cur.q, cur.h, cur.betas, epsilon, plain(-1),
+    no_previous = -cfg.n_actions // cfg.n_actions  # -1 as a run-time int, not a literal
+    a = combine.select_action_betas(tech, cur.q, cur.h, cur.betas, epsilon, no_previous,
                                     cfg.knox_ties, rng_agent, cur.scratch)
     return Progress(action=a, reward=0.0, steps=0, feedback_events=0, beta_sum=0.0, agree=0,
                     trained=0, terminated=False, truncated=False, capped=False, done=False,
@@ -604,7 +606,7 @@ def _end_phase1(cfg: LoopConfig, hu: Human, rs: RunState) -> None:
     """
     fb = hu.feedback
     if cfg.feedback:
-        _learn_ready(cfg, hu.model, fb, 0.0, plain(True))
+        _learn_ready(cfg, hu.model, fb, 0.0, cfg.n_actions > 0)  # True, not a literal
         queue_clear(fb.queue)
     _, presses, active = trainer_counts(fb.trainer)
     rs.phase1_presses[0] = presses - rs.presses[0]
@@ -624,7 +626,8 @@ def _train_phase(cfg: LoopConfig, rbf: RBF, lr: Learner, hu: Human, cur: Work, n
     for ep in range(cfg.train_episodes):
         p = _begin_phase1(cfg, rbf, lr, hu, cur, rs, rng_train, ep == 0)
         p = _episode(cfg, combine.TAMER, rbf, lr, hu.model, hu.feedback, hu.influence, cur,
-                     nxt, p, 0.0, 0.0, plain(True), rng_train, rng_train, rng_trainer, ep + 1)
+                     nxt, p, 0.0, 0.0, cfg.train_episodes > 0, rng_train, rng_train, rng_trainer,
+                     ep + 1)  # training on: a run-time True (a literal compiles _episode twice)
         _end_phase1_episode(rs, p)
     _end_phase1(cfg, hu, rs)
 
