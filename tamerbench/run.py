@@ -960,6 +960,7 @@ class Engine:
     #: The current episode is a sequential phase-1 episode.
     in_phase1: bool = False
     executed: bool = False
+    stepped: bool = False
 
 
 def prepare(spec: RunSpec, *, live: bool = False) -> Engine:
@@ -986,7 +987,7 @@ def prepare(spec: RunSpec, *, live: bool = False) -> Engine:
 
 
 def _claim(engine: Engine) -> None:
-    if engine.executed or engine.progress is not None or engine.episode > 0:
+    if engine.executed or engine.stepped:
         raise RuntimeError("execute: this Engine has already run; prepare a new one")
     engine.executed = True
 
@@ -1115,6 +1116,7 @@ def begin_episode(engine: Engine) -> None:
         raise RuntimeError("begin_episode: this Engine was executed; prepare a new one")
     if e.progress is not None:
         raise RuntimeError("begin_episode: the current episode has not ended")
+    e.stepped = True
     hu = e.human
     if e.phase1_left > 0:
         e.in_phase1 = True

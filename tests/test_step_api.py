@@ -68,6 +68,10 @@ def test_execute_is_run_and_weights_are_the_learners():
     assert weights(engine).shape == w0.shape and not np.array_equal(weights(engine), w0)
     with pytest.raises(RuntimeError, match="already run"):
         execute(engine)
+    stepped = prepare(SMALL)
+    begin_episode(stepped)
+    with pytest.raises(RuntimeError, match="already run"):
+        execute(stepped)
 
 
 @pytest.mark.parametrize("name", sorted(SPECS))
