@@ -92,7 +92,7 @@ def test_replay_run_works_from_another_directory(tmp_path, monkeypatch):
 
 
 def test_later_parameters_enter_the_run_id_only_off_their_default():
-    """Parameters added after the first run ids keep old ids at their defaults (spec.LATER_PARAMS)."""
+    """Parameters added after the first run ids keep old ids at their defaults."""
     from dataclasses import replace
 
     from tamerbench.spec import HhatParams, RunSpec, SarsaParams
