@@ -131,9 +131,9 @@ def time_study(path: str, out_root: str, workers: int, max_runs: int | None,
     from tamerbench.study import load_study
 
     study = load_study(path)
-    if max_runs is not None:
-        ordered = sorted(study.specs, key=lambda s: s.replicate)[:max_runs]
-        study = replace(study, specs=tuple(ordered))
+    if max_runs is not None:  # the first replicates of every condition: about max_runs runs
+        per_condition = max(1, -(-max_runs // len(study.conditions)))
+        study = replace(study, runs=min(study.runs, per_condition))
     warm_s = 0.0 if simulate else warm(study)
     log_dir = tempfile.mkdtemp(prefix="timelog-", dir=out_root)
     load0 = os.getloadavg()[0]
@@ -181,7 +181,7 @@ def main(argv: list[str] | None = None) -> int:
                    "robustness studies)")
     p.add_argument("--workers", type=int, default=2, help="Ray workers (default 2)")
     p.add_argument("--max-runs", type=int, default=None,
-                   help="time only the first N runs of each study (replicate-major order)")
+                   help="time about N runs of each study: its first replicates of every condition")
     p.add_argument("--simulate", action="store_true",
                    help="workers return zero records at once: the driver's and Ray's ceiling")
     p.add_argument("--json", action="store_true", help="print JSON rows instead of a table")
