@@ -593,7 +593,7 @@ def _nothing_to_do(store: results.Store, noted: dict[str, Any], progress: bool) 
         noted = {**noted, "set_aside": noted.get("set_aside", []) + moved}
     if noted or store.manifest.get("status") != "complete":
         store.manifest.update(status="complete", runs_done=len(store.done))
-        store.manifest.setdefault("checks", []).append({"at": results._now(), **noted})
+        store.manifest.setdefault("checks", []).append({"at": results.now(), **noted})
         store.write_manifest()
     _say(progress, f"{store.root}: all {len(store.run_ids)} runs done; nothing to run")
 

@@ -102,7 +102,7 @@ def git_commit() -> str | None:
     return out.stdout.strip() or None
 
 
-def _now() -> str:
+def now() -> str:
     return dt.datetime.now(dt.UTC).isoformat(timespec="seconds")
 
 
@@ -363,7 +363,7 @@ class Lock:
     def claim(self, **info: Any) -> None:
         """Write the holder's identity into the lock file (only a session that writes does)."""
         text = json.dumps({"pid": os.getpid(), "host": socket.gethostname(),
-                           "started": _now(), **info}).encode()
+                           "started": now(), **info}).encode()
         os.ftruncate(self.fd, 0)
         os.pwrite(self.fd, text, 0)
 
@@ -663,7 +663,7 @@ class Store:
         """Record sessions still marked ``running`` (their process died) as ``died``."""
         dead = [s for s in self.manifest.get("sessions", []) if s.get("status") == "running"]
         for s in dead:
-            s.update(status="died", noted=_now(),
+            s.update(status="died", noted=now(),
                      note="the session ended without recording its end (killed or crashed); "
                           "its unwritten runs are run again by --resume")
         if dead:
@@ -684,12 +684,12 @@ class Store:
         """Record the start of an execution session (writes params.parquet the first time)."""
         (self.root / EPISODES).mkdir(parents=True, exist_ok=True)
         remove_stale_temporaries(self.root)
-        now, commit = _now(), git_commit()
-        m = self.manifest or _new_manifest(self.study, self.run_ids, now)
+        stamp, commit = now(), git_commit()
+        m = self.manifest or _new_manifest(self.study, self.run_ids, stamp)
         moved = self.ensure_params()
         if moved:
             session = {**session, "set_aside": session.get("set_aside", []) + moved}
-        entry = dict(started=now, finished=None, status="running", git_commit=commit,
+        entry = dict(started=stamp, finished=None, status="running", git_commit=commit,
                      package_version=tamerbench.__version__, pid=os.getpid(),
                      host=socket.gethostname(), **session)
         m.update(status="running", finished=None, backend=session.get("backend"),
@@ -759,11 +759,11 @@ class Store:
 
     def finish(self, status: str, failures: list[dict[str, str]] | None = None) -> None:
         """Record the end of the session: ``complete``, ``failed`` or ``interrupted``."""
-        m, now = self.manifest, _now()
+        m, stamp = self.manifest, now()
         done = len(self.done)
-        m["sessions"][-1].update(finished=now, status=status, runs_done=done,
+        m["sessions"][-1].update(finished=stamp, status=status, runs_done=done,
                                  failures=failures or [])
-        m.update(status=status, runs_done=done, finished=now if status == "complete" else None)
+        m.update(status=status, runs_done=done, finished=stamp if status == "complete" else None)
         _write_json(self.root / MANIFEST, m)
 
 

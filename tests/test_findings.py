@@ -199,10 +199,13 @@ def test_findings_from_a_results_folder(tmp_path) -> None:
 
     study = parse_study(SIM_CP_TEXT, tmp_path)
     store = results.open_store(study, tmp_path / "results")
+    store.acquire()
     store.begin(backend="test")
-    for spec in study.specs:
-        store.write(spec, _fake_arrays(spec, CP_SIM))
+    for run_id, spec in zip(store.run_ids, study.specs, strict=True):
+        store.add(run_id, _fake_arrays(spec, CP_SIM))
+    store.flush()
     store.finish("complete")
+    store.release()
     episodes = results.load(store.root)
     runs = stats.per_run_metrics(episodes)
     v = F.verdicts(runs, 0.05, episodes).set_index("finding")

@@ -394,8 +394,11 @@ def components(runs: pd.DataFrame, alpha: float = 0.05,
     """
     idx = index(runs)
     if episodes is not None:
+        from tamerbench.report import claims
+
         keep = ["study", "task", "variant", "mode", "technique", "trainer", "condition",
-                "run_id", "replicate", "train_start", "episode", "reward"]
+                "run_id", "replicate", "train_start", "train_episodes", "episode", "reward"]
+        keep += [c for c in claims.parameter_columns(episodes) if c not in keep]
         episodes = episodes[[c for c in keep if c in episodes]]
     rows = []
     for f in FINDINGS:
