@@ -3,7 +3,7 @@
 Techniques (paper §3.1), each weighting H-hat by the combination parameter beta:
 
 - ``reward_shaping``: R' = R + beta * H(s, a) of the transition's state-action
-  (REFERENCE.md: r + beta * H(s_prev, a_prev));
+  (the original code's r + beta * H(s_prev, a_prev), docs/tamer.md);
 - ``q_augmentation``: Q' = Q + beta * H, in action selection and in the TD error;
 - ``action_biasing``: Q + beta * H in action selection only;
 - ``control_sharing``: with probability min(beta, 1) take argmax_a H(s, a), otherwise the

@@ -1,4 +1,6 @@
-"""TAMER credit assignment on the simulated clock (paper §2.2, footnote 5; REFERENCE.md).
+"""TAMER credit assignment on the simulated clock (paper §2.2, footnote 5).
+
+Semantics and parameters: docs/tamer.md §Credit assignment.
 
 Clock. Step ``i`` starts at ``t_i`` (the episode loop keeps the clock, normally
 ``t_i = i * step_seconds``) and occupies the window ``[t_i, t_i + step_seconds)``. The clock

@@ -1,4 +1,4 @@
-"""Gaussian RBF features in Knox's convention (REFERENCE.md §Features).
+"""Gaussian RBF features in Knox's convention (docs/engine.md §Features).
 
 Each state dimension is normalised from its bounds ``[low, high]`` to ``[lo, hi]``;
 ``n`` means per dimension are evenly spaced and include both ends; a feature's value is

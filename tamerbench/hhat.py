@@ -1,4 +1,4 @@
-"""Models of human reward, H-hat(s, a) (paper §2.2; DESIGN.md "Semantics: H-hat").
+"""Models of human reward, H-hat(s, a) (paper §2.2; docs/tamer.md §Ĥ models).
 
 TAMER learns H-hat by supervised regression on the labelled samples that credit
 assignment produces, and the TAMER-only policy is argmax_a H-hat(s, a). Three kinds,
@@ -6,12 +6,13 @@ selected by an integer code so that compiled code can branch on them:
 
 * ``LINEAR``: a linear model of the RBF state-action features of :mod:`tamerbench.features`
   (one block of ``rbf.block`` weights per action, bias last), trained by incremental
-  gradient descent on squared error. REFERENCE.md: learning rate 0.001, initial weights 0.
+  gradient descent on squared error; the original code's learning rate 0.001 and initial weights 0.
   This is the representation of the original mountain-car models (paper §3).
 * ``KNN``: one k-nearest-neighbour model per action over the state normalised to [0, 1]
   by given bounds, predicting the mean label of the k = max(1, floor(sqrt(N))) nearest of
   the action's N samples (paper §3: the cart-pole H-hat "was learned by k-Nearest
-  Neighbor"; REFERENCE.md gives k). The search is exact but accelerated; see :class:`KnnModel`.
+  Neighbor"; k is the original code's rule, docs/tamer.md). The search is exact but
+  accelerated; see :class:`KnnModel`.
 * ``FIXED``: a frozen linear weight vector, e.g. the original human models in
   ``../shared/data/knox-mc-hhat/`` (:func:`load_weights`). It is predicted like ``LINEAR``
   and never updated.
@@ -221,7 +222,7 @@ def make_knn(n_actions: int, low: np.ndarray, high: np.ndarray, capacity: int,
 
 @kernel
 def knn_k(n: int) -> int:
-    """Neighbours used with ``n`` samples: max(1, floor(sqrt(n))) (REFERENCE.md)."""
+    """Neighbours used with ``n`` samples: max(1, floor(sqrt(n))), the original code's rule."""
     k = int(math.sqrt(n))
     while (k + 1) * (k + 1) <= n:
         k += 1

@@ -7,7 +7,7 @@ are genuine action values of the task under the recorded discount, not just a po
 
     Q(s, a) = E[ r(s, a, s') + gamma * V(s') ],  V(s) = max_a Q(s, a),  V = 0 after termination.
 
-``r`` is the variant's own reward (REFERENCE.md §Dynamics). The step cap is ignored while
+``r`` is the variant's own reward (docs/engine.md §Tasks). The step cap is ignored while
 building (infinite horizon; episodic for mountain car, discounted for cart pole). Value
 iteration runs over the exact dynamics of :mod:`tamerbench.tasks`: every (grid point,
 action) is stepped once (cart pole ``rl-library``: at the nodes of a Gauss-Legendre rule

@@ -1,4 +1,4 @@
-"""Shared fixtures: locating ../shared next to the repository."""
+"""Shared fixtures: locating the original human models in ../shared/data/knox-mc-hhat."""
 
 from pathlib import Path
 

@@ -16,7 +16,8 @@ from tamerbench.features import make_rbf, rbf_active, rbf_dense
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "knox-mc-hhat"
 needs_data = pytest.mark.skipif(
-    not DATA.is_dir(), reason=f"original human models not found at {DATA} (../shared/data)")
+    not DATA.is_dir(),
+    reason=f"original human models not found at {DATA} (../shared/data/knox-mc-hhat)")
 
 
 # ------------------------------------------------------------------ brute-force reference

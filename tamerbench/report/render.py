@@ -1,7 +1,8 @@
 """The report of one or more studies: ``report.md``, a self-contained ``report.html``, ``figures/``.
 
-:func:`build_report` turns the episode frame (one row per episode, DESIGN.md §Contracts)
-and the manifests into the three outputs; :func:`cli_report` is ``tamerbench report``.
+:func:`build_report` turns the episode frame (one row per episode; docs/cluster.md §The
+results store) and the manifests into the three outputs; :func:`cli_report` is
+``tamerbench report``.
 All numbers come from ``stats`` and ``claims``; this module only formats and writes.
 :func:`render` is a list of section calls on a :class:`Context`; a new section is one
 function ``section(doc, ctx)`` and one line there.

@@ -1,9 +1,10 @@
 """Pure statistics of a study: per-run metrics, interval estimates, tests and effect sizes.
 
 Data convention (restated in each docstring): the *episode frame* has one row per
-episode (the columns of DESIGN.md §Contracts); the *run frame* has one row per run
-with the run's descriptors and one scalar per metric (``mean_reward``, ``end_reward``).
-The run is the unit of analysis (REFERENCE.md §Statistics). Array functions take
+episode (the columns of ``tamerbench.results.load``; docs/cluster.md §The results
+store); the *run frame* has one row per run with the run's descriptors and one scalar
+per metric (``mean_reward``, ``end_reward``).
+The run is the unit of analysis (docs/report.md §What is computed). Array functions take
 ``scores`` as a runs x episodes array, or one run's episodes as a 1-D array.
 """
 
@@ -25,7 +26,7 @@ METRICS: dict[str, str] = {
     "end_reward": "end-run reward",
 }
 END_WINDOW: dict[str, int] = {"mountain_car": 10, "cart_pole": 5}
-"""End-run window (last k episodes) per task, as in the paper (REFERENCE.md §Protocol)."""
+"""End-run window (last k episodes) per task, as in the paper (docs/report.md §What is computed)."""
 
 RUN_COLUMNS = ("study", "condition", "seed", "replicate", "task", "variant", "technique",
                "mode", "beta", "cs", "trainer", "train_start", "train_episodes")

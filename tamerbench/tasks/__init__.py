@@ -1,6 +1,6 @@
 """The two tasks, mountain car and cart pole, each in two variants.
 
-Variants (REFERENCE.md §Dynamics):
+Variants (docs/engine.md §Tasks):
 
 - ``rl-library``: the environment copy Knox's experiments used.
 - ``gym``: bit-identical to gymnasium's ``MountainCar-v0`` / ``CartPole-v1`` for the same

@@ -1,6 +1,6 @@
 """Cart pole: compiled start and step kernels for both variants.
 
-The physics are the same in every variant (REFERENCE.md §Dynamics): gravity 9.8, cart
+The physics are the same in every variant (docs/engine.md §Tasks): gravity 9.8, cart
 mass 1.0, pole mass 0.1, pole half-length 0.5, force magnitude 10, time step 0.02 s,
 explicit Euler integration. The episode fails when |theta| > 12 degrees (gymnasium's
 ``12 * 2 * pi / 360`` rad) or |x| > 2.4.

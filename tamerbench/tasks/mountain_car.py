@@ -1,6 +1,6 @@
 """Mountain car: compiled start and step kernels for both variants.
 
-The physics are the same in every variant (REFERENCE.md §Dynamics):
+The physics are the same in every variant (docs/engine.md §Tasks):
 
 - v += (a - 1) * 0.001 - 0.0025 * cos(3x), then v is clipped to [-0.07, 0.07];
 - x += v, then x is clipped to [-1.2, 0.6];

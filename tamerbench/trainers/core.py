@@ -1,7 +1,7 @@
 """The :class:`Trainer` bundle handed to compiled code, trainer codes and array slots.
 
 Every trainer kind uses the same NamedTuple type, so the loop compiles once and branches on
-``Trainer.code`` (DESIGN.md, implementation notes). ``params`` holds numbers fixed for the
+``Trainer.code``. ``params`` holds numbers fixed for the
 run (slots ``P_*``), ``state`` the trainer's mutable state and running counters (slots
 ``S_*``; the loop reads the counters for its per-episode diagnostics).
 """

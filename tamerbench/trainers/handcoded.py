@@ -1,4 +1,4 @@
-"""Knox's hand-coded mountain-car trainer (REFERENCE.md §Simulated trainers).
+"""Knox's hand-coded mountain-car trainer (docs/trainers.md §What the literature offers).
 
 Judgement: +1 when the action pushes in the direction of the car's velocity, -1 otherwise,
 on every step. The velocity is that of the state in which the action was taken

@@ -1,4 +1,4 @@
-"""The trainer's knowledge: an Oracle-format Q table (DESIGN.md §Simulated trainers).
+"""The trainer's knowledge: an Oracle-format Q table (docs/trainers.md §Knowledge).
 
 * ``oracle``: the oracle Q of (task, variant), :func:`tamerbench.oracles.load_oracle`.
 * ``noisy``: the oracle plus a spatially smooth noise field on its grid,

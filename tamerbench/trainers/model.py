@@ -9,7 +9,7 @@ delay is random, so a deterministic trainer draws nothing:
    active time ``S_ACTIVE`` (after the fatigue factor below has been read).
 2. *Attention and fatigue.* The trainer judges the step with probability
    ``attend * exp(-active / fatigue_seconds)`` (no fatigue factor when 0) — sparser
-   feedback as training goes on (REFERENCE.md §Simulated trainers: fatigue).
+   feedback as training goes on (docs/trainers.md §What the literature offers).
 3. *Knowledge.* ``q = Q(s, .)`` by multilinear interpolation of the knowledge table
    (:func:`tamerbench.oracles.oracle_q`). Spread ``S = max q - min q``; normalised
    advantage ``z = (q[a] - max q) / S`` in [-1, 0] (V = max_a Q; ``z = 0`` when S = 0, where
