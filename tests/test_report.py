@@ -230,8 +230,8 @@ def test_robustness_figure_is_drawn_for_the_shipped_robustness_study(robustness)
     runs = context(episodes, manifests[0]).runs
     assert runs["trainer_mistake"].dtype == float  # numeric whatever the store's dtype
     assert claims.robustness_axes(runs) == ["trainer_mistake"]
-    sarsa = runs[runs["technique"] == "sarsa"]
-    assert sarsa["trainer_mistake"].isna().all() and len(sarsa) == 2
+    sarsa = runs[runs["technique"] == "sarsa"]  # no trainer runs, but its resolved preset is
+    assert len(sarsa) == 2 and sarsa["trainer_mistake"].notna().all()  # recorded (run identity)
 
 
 SIM_EXTRA = """
@@ -312,7 +312,8 @@ def test_html_page_has_contents_viewport_links_and_collapsible_parts(report):
     assert links and set(links) <= ids and len(links) == len(set(links))
     for name in re.findall(r'<a href="figures/([^"]+)"><img ', page):
         assert (out / "figures" / name).is_file()
-    assert page.count("<a href=\"figures/") == page.count("<img ") == 3
+    n_png = len(list((out / "figures").glob("*.png")))  # interval figures included
+    assert n_png >= 3 and page.count("<a href=\"figures/") == page.count("<img ") == n_png
     assert "<details><summary>the study file of synth (show)</summary><pre>" in page
     assert page.count('<div class="scroll"><table') == page.count("<table")
     toc = md.split("Contents:")[1].split("## Methods")[0]
@@ -341,7 +342,8 @@ def test_several_results_folders_make_one_report(tmp_path, monkeypatch):
     assert md.startswith("# tamerbench report: synth + synth2")
     assert "## synth, mountain_car" in md and "## synth2, mountain_car" in md
     assert "| action_biasing b=2 | " in md.split("## synth2, mountain_car")[1]
-    assert "| action_biasing b=2 | " not in md.split("## synth2, mountain_car")[0]
+    first = md.split("## synth, mountain_car")[1].split("## synth2, mountain_car")[0]
+    assert "| action_biasing b=2 | " not in first  # study sections hold their own conditions
     assert cli.main(["report", str(a), str(a), "--out", "x"]) == 2
 
 
