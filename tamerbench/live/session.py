@@ -11,7 +11,7 @@ What a session leaves in ``<out>/<name>/`` (docs/live.md):
 - ``study.toml``: the session as a one-run study (``trainer.preset = "replay"`` of its own
   log); running it replays the session;
 - ``reward-log.csv``, ``presses.csv``: the reward log and every press (:mod:`.presses`);
-- ``manifest.json`` and ``runs/<run_id>.parquet``: the results store of the completed
+- ``manifest.json``, ``params.parquet`` and ``episodes/``: the results store of the completed
   episodes (:mod:`tamerbench.results`), with the trainer's diagnostics columns;
 - ``hhat.model``: a linear Ĥ's weights after the last completed episode, a JSON array in
   the format of the original human models (``hhat.kind = "fixed"`` reads it);
@@ -31,7 +31,7 @@ import math
 import threading
 import time
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -338,16 +338,21 @@ class Session:
                                      episodes, self.learner.trained_window())
         self._write_text(params.STUDY_NAME, text)
         study = params.parse_study(text, self.folder, str(self.folder / params.STUDY_NAME))
-        study = Study(**{**study.__dict__, "path": self.folder / params.STUDY_NAME})
-        store = results.Store(self.folder, study)
-        store.begin(backend="live", wall_seconds=self.wall_seconds,
-                    ended_by=self.ended_by)
-        self.records = self.learner.records()
-        store.write(study.specs[0], self.records)
-        if self.learner.hhat_at_end is not None:
-            weights = json.dumps([float(x) for x in self.learner.hhat_at_end])
-            atomic_write(self.folder / HHAT_FILE, weights + "\n")
-        store.finish("complete" if self.ended_by == "last episode" else "interrupted")
+        study = replace(study, path=self.folder / params.STUDY_NAME)
+        store = results.open_store(study, self.folder.parent)  # the study is named as its folder
+        store.acquire()
+        try:
+            store.begin(backend="live", wall_seconds=self.wall_seconds,
+                        ended_by=self.ended_by)
+            self.records = self.learner.records()
+            store.add(store.run_ids[0], self.records)
+            store.flush()
+            if self.learner.hhat_at_end is not None:
+                weights = json.dumps([float(x) for x in self.learner.hhat_at_end])
+                atomic_write(self.folder / HHAT_FILE, weights + "\n")
+            store.finish("complete" if self.ended_by == "last episode" else "interrupted")
+        finally:
+            store.release()
 
     def _write_session(self, episodes: int) -> None:
         with self.lock:
