@@ -51,8 +51,6 @@ HHAT_FILE = "hhat.model"
 """A linear Ĥ's weights after the last completed episode (the original human models' format)."""
 MAX_PRESSES_PER_STEP = 32
 """Most presses a step takes (a person manages a few; the learner takes at most 256)."""
-PRESS_WAIT = 5.0
-"""Longest a press waits for the next step to be shown (seconds)."""
 MAX_ERRORS = 1000
 """Rejected messages kept in ``session.json`` (the count is always exact)."""
 
@@ -169,7 +167,9 @@ class Session:
         """
         wall, mono = time.time(), time.monotonic()
         with self.changed:
-            self.changed.wait_for(lambda: not self.state.computing, timeout=PRESS_WAIT)
+            # however long the computation takes (an episode's end, a first compile): a press
+            # given the closed window's time would be credited a step later than replay does
+            self.changed.wait_for(lambda: not self.state.computing)
             w, shown = self.state.window, self.state.shown
             if self.state.status in ("stopping", "saved"):
                 raise Refused("the session has ended; presses are no longer recorded", 409)
