@@ -938,11 +938,16 @@ def _warnings(found: Inspection, frame: pd.DataFrame) -> list[str]:
     if len(commits) > 1:
         out.append(f"runs were computed by {len(commits)} different commits "
                    f"({', '.join(sorted(c[:10] for c in commits))})")
-    out += _column_warnings(frame)
+    out += _column_warnings(found.units, frame)
     return out
 
 
-def _column_warnings(frame: pd.DataFrame) -> list[str]:
+def _column_warnings(units: list[Unit], frame: pd.DataFrame) -> list[str]:
+    """Parameter columns absent from the frame, and record columns absent from some files.
+
+    A record column counts as missing for the runs of a file whose table lacks it, not for
+    runs that stored NaN in it (no Ĥ, no phase 1: a value, not a gap).
+    """
     if frame.empty:
         return []
     missing = [c for c in sorted(_param_names()) if c not in frame.columns]
@@ -951,8 +956,8 @@ def _column_warnings(frame: pd.DataFrame) -> list[str]:
     extras = [c for c in frame.columns if c not in COLUMNS and c not in _param_names()]
     runs = frame["run_id"].nunique()
     for c in extras:
-        empty = frame.loc[frame[c].isna(), "run_id"].nunique()
-        if empty and frame[c].notna().any():
+        empty = sum(len(u.runs) for u in units if c not in u.table.column_names)
+        if empty:
             out.append(f"column {c!r} is missing in {empty} of {runs} runs (left empty)")
     return out
 

@@ -386,6 +386,24 @@ def test_warnings_for_unfinished_failed_and_other_version(study, tmp_path):
     assert results.read(fill(study, tmp_path / "all").root).warnings == []
 
 
+def test_nan_values_are_not_missing_columns_but_a_file_without_one_is(study, tmp_path):
+    store = results.open_store(study, tmp_path / "out", resume=True)
+    store.acquire()
+    store.begin(backend="test")
+    for i, (run_id, spec) in enumerate(zip(store.run_ids, study.specs, strict=True)):
+        arrays = fake_run(spec)
+        if i == 0:  # a value: e.g. no Ĥ, no phase 1
+            arrays["extra_metric"] = np.full(len(arrays["episode"]), np.nan)
+        if i == 1:  # a gap: a file written without the column
+            del arrays["extra_metric"]
+        store.add(run_id, arrays)
+        store.flush()
+    store.finish("complete")
+    store.release()
+    warnings = results.read(store.root).warnings
+    assert warnings == ["column 'extra_metric' is missing in 1 of 4 runs (left empty)"]
+
+
 # --- the report of damaged or partial results --------------------------------------------------
 
 def test_report_refuses_damaged_files_or_warns_with_skip_bad(tmp_path, capsys):
