@@ -316,7 +316,12 @@ def cli_calibrate(args: Any) -> int:
     """``tamerbench calibrate``: exit 2 when the human models are missing."""
     from tamerbench.errors import UserError
 
+    if getattr(args, "log", None):
+        from tamerbench.live.calibrate import cli_calibrate_log
+
+        return cli_calibrate_log(args)
     directory = Path(args.human_dir) if args.human_dir else HUMAN_DIR
+    args.out = args.out or "reports/calibration"
     try:
         for name in HUMAN_MODELS:
             human_model_path(name, directory)

@@ -72,13 +72,27 @@ def _add_bench(sub: argparse._SubParsersAction) -> None:
 
 
 def _add_calibrate(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("calibrate", help="fit trainer presets to the original human data",
+    p = sub.add_parser("calibrate", help="fit trainer presets to the original human data "
+                       "or to a live session's log",
                        description="Measure the original human models and fit the calibrated "
-                       "trainer presets (docs/calibration.md).")
-    p.add_argument("--out", default="reports/calibration", help="report folder")
+                       "trainer presets, or with --log fit a trainer to a live session "
+                       "(docs/calibration.md).")
+    p.add_argument("--out", default=None, help="report folder (default: reports/calibration; "
+                   "with --log reports/calibration-<session>)")
     p.add_argument("--runs", type=int, default=4, help="runs per measured point (default 4)")
     p.add_argument("--human-dir", default=None,
                    help="folder of H1-100.model etc. (default: ../shared/data/knox-mc-hhat)")
+    p.add_argument("--log", default=None, help="a live session's reward-log.csv: fit a "
+                   "trainer to that person instead")
+    p.add_argument("--study", default=None,
+                   help="with --log: the session's study (default: study.toml beside the log)")
+    p.add_argument("--tolerance", type=float, default=0.0,
+                   help="with --log: the oracle judgement's tolerance (default 0)")
+    p.add_argument("--burst-gap", type=float, default=0.15, help="with --log: same-sign "
+                   "presses closer than this (seconds) are one judgement (default 0.15)")
+    p.add_argument("--n-boot", type=int, default=200,
+                   help="with --log: bootstrap resamples (default 200)")
+    p.add_argument("--seed", type=int, default=0, help="with --log: bootstrap seed")
     p.set_defaults(handler="tamerbench.calibration:cli_calibrate")
 
 

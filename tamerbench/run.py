@@ -83,6 +83,7 @@ from tamerbench.trainers.events import (
     trainer_emit,
     trainer_preset,
 )
+from tamerbench.trainers.replay import load_schedule
 
 #: Bias feature of Ĥ's linear model (the layout of the original human models).
 HHAT_BIAS = 0.1
@@ -953,6 +954,12 @@ class Engine:
     in_phase1: bool = False
     executed: bool = False
     stepped: bool = False
+    #: A live session's training control from its replay log (``load_schedule``'s rows
+    #: ``[step, on, time, wall_time]``), ``None`` without one: the run then trains per step
+    #: by :func:`default_training` and :func:`execute` steps it from Python.
+    schedule: np.ndarray | None = None
+    #: Steps taken so far, over every episode (phase 1 included): the control's step index.
+    steps_taken: int = 0
 
 
 def prepare(spec: RunSpec, *, live: bool = False) -> Engine:
@@ -973,11 +980,13 @@ def prepare(spec: RunSpec, *, live: bool = False) -> Engine:
     hu = _make_human(spec, cfg, rbf_h, rbf_e, live)
     cur, nxt = (_make_work(spec, rbf, rbf_h, rbf_e, cfg.n_actions) for _ in range(2))
     g = generators(spec)
+    replayed = cfg.trainer != TRAINER_NONE and spec.trainer.preset == "replay"
     return Engine(spec=spec, cfg=cfg, rbf=rbf, learner=lr, human=hu, cur=cur, nxt=nxt,
                   records=_make_records(spec.episodes), state=_make_run_state(),
                   rng_env=g["env"], rng_agent=g["agent"], rng_trainer=g["trainer"],
                   rng_train=g["train"], live=live,
-                  phase1_left=cfg.train_episodes if cfg.mode == SEQUENTIAL else 0)
+                  phase1_left=cfg.train_episodes if cfg.mode == SEQUENTIAL else 0,
+                  schedule=load_schedule(spec.trainer.log) if replayed else None)
 
 
 def _claim(engine: Engine) -> None:
@@ -987,13 +996,37 @@ def _claim(engine: Engine) -> None:
 
 
 def execute(engine: Engine) -> Records:
-    """Run every episode of a fresh :class:`Engine` in compiled code; return its records."""
+    """Run every episode of a fresh :class:`Engine` in compiled code; return its records.
+
+    A run with a training control (:attr:`Engine.schedule`, a live session's log) is
+    stepped from Python instead (:func:`_execute_stepped`): the compiled loop's training
+    flag is per episode, the control's per step.
+    """
+    if engine.schedule is not None:
+        return _execute_stepped(engine)
     _claim(engine)
     e = engine
     _run_episodes(e.cfg, e.rbf, e.learner, e.human, e.cur, e.nxt, e.records, e.state,
                   e.rng_env, e.rng_agent, e.rng_trainer, e.rng_train)
     e.episode = e.cfg.episodes
     e.phase1_left = 0
+    return e.records
+
+
+def _execute_stepped(engine: Engine) -> Records:
+    """Every episode by :func:`begin_episode` / :func:`step` (the compiled loop's own step).
+
+    Each step trains as :func:`default_training` says, so the records are those of the
+    live session whose log holds the control.
+    """
+    e = engine
+    if e.executed or e.stepped:
+        raise RuntimeError("execute: this Engine has already run; prepare a new one")
+    while e.phase1_left > 0 or e.episode < e.cfg.episodes:
+        begin_episode(e)
+        while e.progress is not None:
+            step(e)
+    e.executed = True
     return e.records
 
 
@@ -1097,10 +1130,29 @@ def sim_time(engine: Engine) -> float:
 
 
 def default_training(engine: Engine) -> bool:
-    """Training of the current (or next) episode by the spec: phase 1 or the simultaneous window."""
+    """Training of the coming step by the spec and the session log's training control.
+
+    The spec trains phase 1 and the simultaneous window (per episode); a session log's
+    control (:attr:`Engine.schedule`, :func:`training_control`) can switch it off per step.
+    """
+    if not training_control(engine):
+        return False
     if engine.phase1_left > 0 or engine.in_phase1:
         return True
     return bool(_in_window(engine.cfg, engine.episode))
+
+
+def training_control(engine: Engine) -> bool:
+    """The session log's training control at the coming step (on without a log's control).
+
+    The last training row at or before :attr:`Engine.steps_taken` decides; before the
+    first row the control is on.
+    """
+    s = engine.schedule
+    if s is None:
+        return True
+    i = int(np.searchsorted(s[:, 0], engine.steps_taken, side="right")) - 1
+    return i < 0 or bool(s[i, 1])
 
 
 def begin_episode(engine: Engine) -> None:
@@ -1175,6 +1227,7 @@ def step(engine: Engine, training: bool | None = None) -> StepInfo:
     queue_clear(hu.feedback.inbox)  # events of an untrained step are dropped
     e.cur, e.nxt = e.nxt, e.cur
     e.progress = p
+    e.steps_taken += 1
     greedy = int(np.argmax(q))
     phase1 = e.in_phase1
     rec = _end_episode(e, p) if p.done else None

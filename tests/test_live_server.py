@@ -159,9 +159,8 @@ def test_completed_text_cuts_the_training_window(tmp_path):
     session = make_session(tmp_path, ["study.episodes=10", "train_start=3",
                                       "train_episodes=5"])
     spec = session.spec
-    for done, trained, window in ((2, (3, 0), (3, 0)), (4, (3, 5), (3, 2)),
-                                  (9, (3, 5), (3, 5)), (9, (3, 2), (3, 2)),
-                                  (9, (4, 3), (4, 3))):
-        text = params.completed_text(header, defaults, spec, done, trained)
+    # the window (episodes 3-7) is kept, cut at the last completed episode
+    for done, window in ((2, (3, 0)), (4, (3, 2)), (7, (3, 5)), (9, (3, 5))):
+        text = params.completed_text(header, defaults, spec, done)
         s = params.parse_study(text, session.folder).specs[0]
         assert (s.episodes, s.train_start, s.train_episodes) == (done, *window)

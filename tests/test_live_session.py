@@ -161,3 +161,52 @@ def test_ctrl_c_writes_the_session(tmp_path):
     assert info["ended_by"] == "Ctrl-C" and info["presses"] == 5
     _, rows = load_log(folder / params.LOG_NAME)
     assert rows[:, 0].tolist() == [t for t in times if t is not None and math.isfinite(t)]
+
+
+@pytest.mark.slow
+def test_training_switches_within_episodes_are_logged_and_replay_exactly(tmp_path):
+    from tamerbench.run import prepare
+    from tamerbench.study import load_study
+    from tamerbench.trainers.replay import load_schedule
+
+    session = make_session(tmp_path, ["study.episodes=3", "train_episodes=2",
+                                      "max_steps=60"])
+    plan = [(8, False), (20, True), (70, False), (95, True)]  # (global step shown, switch)
+    with serving(session, launch=True) as server:
+        assert command(server, {"cmd": "start"})[0] == 200
+        pressed: set[int] = set()
+        while not session.done.is_set():
+            shown = session.state.shown
+            if shown is not None:
+                k = shown.global_step
+                if plan and k >= plan[0][0]:
+                    status, _ = command(server, {"cmd": "training", "on": plan.pop(0)[1]})
+                    assert status in (200, 409)
+                if k % 4 == 0 and k not in pressed:
+                    pressed.add(k)
+                    command(server, {"cmd": "press", "value": 1 if k % 8 else -1,
+                                     "client_ms": 0.0})
+            time.sleep(0.002)
+    folder = session.folder
+    assert session.ended_by == "last episode" and not plan
+    info = json.loads((folder / SESSION_FILE).read_text())
+    switches = info["training_switches"]
+    assert [s["on"] for s in switches] == [False, True, False, True]
+    # each switch applies from the step after the one shown when it arrived
+    sched = load_schedule(folder / params.LOG_NAME)
+    assert sched is not None
+    assert sched[:, 0].astype(int).tolist() == [s["global_step"] + 1 for s in switches]
+    assert sched[:, 1].tolist() == [0.0, 1.0, 0.0, 1.0]
+    np.testing.assert_allclose(sched[:, 2], sched[:, 0] * session.step_seconds)
+    # presses on untrained steps are recorded, marked, and not given to the learner
+    got = session.log.presses()
+    off = [p for p in got if not p.training]
+    assert off and any(p.episode == 1 for p in off)  # switched off within episode 1
+    frame = results.load(folder)
+    assert list(frame["training"]) == [True, True, False]
+    assert frame["presses"].sum() == sum(p.training for p in got if p.episode <= 3)
+    # the saved study keeps the window; the log's control decides the steps within it
+    spec = load_study(folder / params.STUDY_NAME).specs[0]
+    assert (spec.train_start, spec.train_episodes) == (1, 2)
+    assert prepare(spec).schedule is not None
+    assert_same_records(frame, replay_records(folder))

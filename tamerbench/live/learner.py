@@ -11,16 +11,18 @@ when it is called during step ``k`` (one event and one press each, of that episo
 drops them if step ``k`` does not train, as the replay trainer skips such a window. So the
 saved study replays the session bit for bit.
 
-Training is decided per episode (the start/stop control of the page, applied at the next
-episode start), so that the episodes trained form one block ``train_start ..
-train_start + train_episodes - 1`` that a study can state: simultaneous mode trains the
-episodes of the spec's window while the control is on; switching it off ends training
-from the next episode on, for good. Sequential mode trains its phase-1 episodes; the
-control does not apply there.
+Training is decided per step. Simultaneous mode trains a step when its episode is in the
+spec's window (``train_start .. train_start + train_episodes - 1``) and the page's
+start/stop control is on when the step is shown; a switch takes effect at the next step
+shown. Every change of the control, step by step, is kept (:attr:`LiveLearner.schedule`)
+and saved as the reward log's training rows (:mod:`tamerbench.trainers.replay`), which
+the replay applies at the same steps (:func:`tamerbench.run.default_training`).
+Sequential mode trains its phase-1 episodes; the control does not apply there.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -28,6 +30,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from tamerbench import run as engine_api
+from tamerbench.live.clock import step_start
 from tamerbench.spec import RunSpec
 
 TECHNIQUES_ACTING_ON_HHAT = ("q_augmentation", "action_biasing", "control_sharing")
@@ -104,8 +107,12 @@ class LiveLearner:
         self.engine = engine_api.prepare(spec, live=True)
         self.simultaneous = self.engine.spec.mode == "simultaneous"
         self.switch_on = True
-        self.block: list[int] = []  # counted episodes (1-based) that trained
-        self.block_over = False
+        self._switch_wall = math.nan
+        self._control = True  # the control as last applied to a step
+        #: Changes of the training control, ``[step, on, time, wall_time]`` rows: from
+        #: global step ``step`` (simulated start ``time``) on, training is on/off; the wall
+        #: time is that of the switch that caused it (NaN if unknown).
+        self.schedule: list[tuple[int, int, float, float]] = []
         self._training = False
         self._events: list[tuple[float, float]] = []
         self._ret = 0.0
@@ -124,14 +131,15 @@ class LiveLearner:
         e = self.engine
         return e.phase1_left > 0 or e.episode < e.cfg.episodes
 
-    def begin_episode(self, switch_on: bool) -> Shown:
-        """Start the next episode; ``switch_on``: the page's training control."""
+    def begin_episode(self, switch_on: bool, switch_wall: float = math.nan) -> Shown:
+        """Start the next episode and show its first step.
+
+        ``switch_on``: the page's training control (switched at wall time ``switch_wall``),
+        applied to that step.
+        """
         e = self.engine
-        self.switch_on = switch_on
+        self.switch_on, self._switch_wall = switch_on, switch_wall
         engine_api.begin_episode(e)
-        self._training = self._episode_trains()
-        if self._training and not e.in_phase1:
-            self.block.append(e.episode + 1)
         self._ret, self._step = 0.0, 0
         return self._shown()
 
@@ -139,10 +147,14 @@ class LiveLearner:
         """The presses of the window that just closed, ``(simulated time, value)``."""
         self._events.extend(events)
 
-    def step(self, switch_on: bool) -> tuple[dict[str, Any], Shown | None]:
-        """Compute the step shown; its readout and the next step (``None``: episode over)."""
+    def step(self, switch_on: bool, switch_wall: float = math.nan
+             ) -> tuple[dict[str, Any], Shown | None]:
+        """Compute the step shown; its readout and the next step (``None``: episode over).
+
+        ``switch_on`` (switched at wall time ``switch_wall``): the control for the next step.
+        """
         e = self.engine
-        self.switch_on = switch_on
+        self.switch_on, self._switch_wall = switch_on, switch_wall
         for t, value in self._events:  # the step drops them if it does not train
             engine_api.push_reward(e, t, value)
         self._events.clear()
@@ -188,11 +200,9 @@ class LiveLearner:
         return {k: np.asarray(v)[:n].copy()
                 for k, v in engine_api.records_dict(self.engine.records).items()}
 
-    def trained_window(self) -> tuple[int, int]:
-        """``(train_start, train_episodes)`` of the counted episodes that trained."""
-        if not self.block:
-            return self.engine.spec.train_start, 0
-        return self.block[0], len(self.block)
+    def schedule_rows(self) -> np.ndarray:
+        """:attr:`schedule` as the reward log's training rows (``[step, on, time, wall]``)."""
+        return np.array(self.schedule, dtype=np.float64).reshape(-1, 4)
 
     def hhat_weights(self) -> np.ndarray:
         """Ĥ's linear weights now (a copy)."""
@@ -200,16 +210,18 @@ class LiveLearner:
 
     # --- internals -------------------------------------------------------------------------
 
-    def _episode_trains(self) -> bool:
-        """Training of the episode just begun (module docstring)."""
+    def _step_trains(self) -> bool:
+        """Training of the step about to be shown (module docstring); notes control changes."""
         e = self.engine
-        if e.in_phase1 or not self.simultaneous:
-            return bool(e.in_phase1)
-        in_window = engine_api.default_training(e)
-        trains = in_window and self.switch_on and not self.block_over
-        if self.block and not trains:
-            self.block_over = True
-        return trains
+        if not self.simultaneous:
+            return engine_api.default_training(e)
+        if self.switch_on != self._control:
+            self._control = self.switch_on
+            k = e.steps_taken
+            self.schedule.append((k, int(self.switch_on),
+                                  step_start(k, float(e.spec.credit.step_seconds)),
+                                  self._switch_wall))
+        return engine_api.default_training(e) and self._control
 
     def _hhat_signature(self) -> np.ndarray:
         """What changes when Ĥ learns: its weights (linear) or its sample counts (k-NN)."""
@@ -222,6 +234,7 @@ class LiveLearner:
         p = e.progress
         assert p is not None
         cur, a = e.cur, int(p.action)
+        self._training = self._step_trains()
         counted = not e.in_phase1
         episode = (e.cfg.train_episodes - e.phase1_left + 1) if e.in_phase1 else e.episode + 1
         return Shown(episode=episode, counted=counted,

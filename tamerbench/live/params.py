@@ -169,19 +169,17 @@ def validate(text: str, base: Path, file: str) -> Study:
 
 
 def completed_text(header: Mapping[str, Any], defaults: Mapping[str, Any], spec: RunSpec,
-                   episodes: int, window: tuple[int, int]) -> str:
+                   episodes: int) -> str:
     """The study text of a session after ``episodes`` counted episodes.
 
-    Only those episodes happened, so they are the run; in simultaneous mode ``window``
-    (``train_start, train_episodes``) is the block of episodes that actually trained (the
-    training control may have ended it early; an unfinished window is cut at the last
-    episode).
+    Only those episodes happened, so they are the run; in simultaneous mode the spec's
+    training window is cut at the last of them (the steps that trained within it are the
+    reward log's training control, :mod:`tamerbench.live.learner`).
     """
     header = {**header, "episodes": int(episodes)}
     defaults = dict(defaults)
     if spec.mode == "simultaneous":
-        start, n = window
-        start = min(start, episodes + 1)
+        start = min(spec.train_start, episodes + 1)
         defaults["train_start"] = start
-        defaults["train_episodes"] = max(0, min(n, episodes - start + 1))
+        defaults["train_episodes"] = max(0, min(spec.train_episodes, episodes - start + 1))
     return study_text(header, defaults)

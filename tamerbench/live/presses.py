@@ -83,18 +83,29 @@ class PressLog:
         """Presses with a simulated time before ``t_end``, in arrival (= time) order."""
         return [p for p in self.presses() if not math.isnan(p.time) and p.time < t_end]
 
-    def rows(self) -> np.ndarray:
-        """The replay rows ``[time, -1, value]`` of every press on the clock."""
-        on = self.on_clock()
+    def rows(self, on: list[Press] | None = None) -> np.ndarray:
+        """The replay rows ``[time, -1, value]`` of every press on the clock (or of ``on``)."""
+        on = self.on_clock() if on is None else on
         rows = np.full((len(on), LOG_COLUMNS), -1.0)
         rows[:, 0] = [p.time for p in on]
         rows[:, 2] = [p.value for p in on]
         return rows
 
-    def save(self, folder: Path, log_name: str, presses_name: str = "presses.csv") -> None:
-        """Write the reward log and the press table (each atomically, whole)."""
-        rows = self.rows()
-        _atomic(folder / log_name, lambda p: write_log(p, REPLAY_TIME, rows))
+    def save(self, folder: Path, log_name: str, presses_name: str = "presses.csv",
+             schedule: np.ndarray | None = None) -> None:
+        """Write the reward log and the press table (each atomically, whole).
+
+        The reward log is a session log (:data:`tamerbench.trainers.replay.SESSION_COLUMNS`):
+        each press with its global step and wall time, and ``schedule``'s training rows
+        ``[step, on, time, wall_time]`` (the training control's changes).
+        """
+        on = self.on_clock()
+        rows = self.rows(on)
+        info = np.array([[p.global_step, p.wall_time] for p in on],
+                        dtype=np.float64).reshape(-1, 2)
+        sched = np.zeros((0, 4)) if schedule is None else schedule
+        _atomic(folder / log_name, lambda p: write_log(p, REPLAY_TIME, rows, press_info=info,
+                                                       schedule=sched))
         text = io.StringIO()
         w = csv.writer(text, lineterminator="\n")
         w.writerow(COLUMNS)

@@ -96,6 +96,7 @@ class State:
     delivered: int = 0  # presses handed to the learner
     step_presses: dict[int, int] = field(default_factory=dict)  # presses of the shown step
     training_enabled: bool = True
+    switch_wall: float = math.nan  # wall time of the last switch of the training control
     switches: list[dict[str, Any]] = field(default_factory=list)
     errors: list[dict[str, Any]] = field(default_factory=list)
     n_errors: int = 0
@@ -187,13 +188,21 @@ class Session:
             return self.log.add(press)
 
     def set_training(self, on: bool) -> None:
-        """The start/stop training control (applies from the next episode on)."""
-        with self.lock:
+        """The start/stop training control: applies from the next step shown.
+
+        Like a press, a switch received while a step is computed waits for the next step
+        to be shown, so it always applies from the step after the one shown.
+        """
+        wall = time.time()
+        with self.changed:
+            self.changed.wait_for(lambda: not self.state.computing)
             self.state.training_enabled = on
+            self.state.switch_wall = wall
             shown = self.state.shown
-            self.state.switches.append({"on": on, "wall_time": time.time(),
+            self.state.switches.append({"on": on, "wall_time": wall,
                                         "episode": shown.episode if shown else 0,
-                                        "step": shown.step if shown else -1})
+                                        "step": shown.step if shown else -1,
+                                        "global_step": shown.global_step if shown else -1})
         self.out.publish(self.snapshot())
 
     def start(self) -> None:
@@ -226,7 +235,6 @@ class Session:
                     "train_episodes": self.spec.train_episodes,
                     "wall_seconds": self.wall_seconds, "step_seconds": self.step_seconds,
                     "training_enabled": self.state.training_enabled,
-                    "training_over": bool(self.learner and self.learner.block_over),
                     "presses": len(self.log.presses()), "folder": str(self.folder)}
 
     # --- the stepping thread ---------------------------------------------------------------
@@ -265,22 +273,28 @@ class Session:
         lr = self.learner
         assert lr is not None
         while lr.episodes_left() and not self.stop_requested.is_set():
-            shown = lr.begin_episode(self._training())
+            shown = lr.begin_episode(*self._control())
             while shown is not None:
                 self._show(shown)
                 if self._wait_window():
                     return
                 self._close_window()
-                readout, shown = lr.step(self._training())
+                readout, shown = lr.step(*self._control())
                 self.out.publish({"type": "step", **readout})
             record = lr.end_episode()
             self.out.publish({"type": "episode", **record})
-            self.log.save(self.folder, params.LOG_NAME, PRESSES_FILE)
+            self._save_log()
         self.ended_by = self.ended_by or "last episode"
 
-    def _training(self) -> bool:
+    def _control(self) -> tuple[bool, float]:
+        """The training control for the next step shown, and the wall time it was set."""
         with self.lock:
-            return self.state.training_enabled
+            return self.state.training_enabled, self.state.switch_wall
+
+    def _save_log(self) -> None:
+        """Write the reward log (presses and the training control's changes) and presses.csv."""
+        sched = self.learner.schedule_rows() if self.learner is not None else None
+        self.log.save(self.folder, params.LOG_NAME, PRESSES_FILE, schedule=sched)
 
     def _show(self, shown: Shown) -> None:
         with self.changed:
@@ -321,7 +335,7 @@ class Session:
             self.state.computing = False
             self.changed.notify_all()
         try:
-            self.log.save(self.folder, params.LOG_NAME, PRESSES_FILE)
+            self._save_log()
             done = self.learner.completed() if self.learner is not None else 0
             if done > 0:
                 self._write_results(done)
@@ -335,7 +349,7 @@ class Session:
         """The completed episodes as a one-run study: study.toml, manifest, run file."""
         assert self.learner is not None
         text = params.completed_text(self.config.header, self.config.defaults, self.spec,
-                                     episodes, self.learner.trained_window())
+                                     episodes)
         self._write_text(params.STUDY_NAME, text)
         study = params.parse_study(text, self.folder, str(self.folder / params.STUDY_NAME))
         study = replace(study, path=self.folder / params.STUDY_NAME)

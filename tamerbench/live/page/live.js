@@ -88,12 +88,10 @@ function onStatus(m) {
   const b = $("training");
   b.textContent = `Training: ${m.training_enabled ? "on" : "off"}`;
   b.classList.toggle("off", !m.training_enabled);
-  b.disabled = m.mode !== "simultaneous" || m.training_over;
+  b.disabled = m.mode !== "simultaneous";
   $("hint").textContent = m.mode !== "simultaneous"
     ? `sequential: the first ${m.train_episodes} episodes train a TAMER-only agent`
-    : (m.training_over ? "training is over for this session"
-      : "the training control applies from the next episode; switched off after " +
-        "training, training is over");
+    : "the training control applies from the next step, within the training episodes";
   $("start").disabled = m.status !== "ready";
 }
 
