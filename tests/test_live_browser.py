@@ -9,7 +9,7 @@ import pytest
 
 from tamerbench import results
 from tamerbench.live import params
-from tamerbench.trainers.replay import load_log
+from tamerbench.trainers.replay import load_log, load_schedule
 from tests.browser import browser_page
 from tests.live_helpers import make_session, page_url, serving
 from tests.test_live_session import assert_same_records, replay_records
@@ -29,8 +29,13 @@ def test_browser_session_trains_saves_and_replays(tmp_path):
         page.click("#start")
         page.wait_for_function("() => window.live.shown && window.live.shown.training",
                                timeout=30_000)
-        pressed = []
+        pressed, toggled = [], 0
         while len(pressed) < 24 and not session.done.is_set():
+            if len(pressed) in (8, 9) and toggled < 2:  # training off, then on again (T)
+                page.keyboard.press("t")
+                toggled += 1
+                time.sleep(0.3)
+                continue
             if page.evaluate("() => window.live.shown.training"):
                 key = KEYS[len(pressed) % len(KEYS)]
                 page.keyboard.press(key)
@@ -59,6 +64,12 @@ def test_browser_session_trains_saves_and_replays(tmp_path):
     assert frame["presses"].sum() == frame["feedback_events"].sum() == len(trained)
     _, rows = load_log(session.folder / params.LOG_NAME)
     assert rows[:, 2].tolist() == pressed
+    # the page's training control: off then on, each applied from a step and logged
+    switches = session.state.switches
+    assert [s["on"] for s in switches] == [False, True]
+    sched = load_schedule(session.folder / params.LOG_NAME)
+    assert sched[:, 0].astype(int).tolist() == [s["global_step"] + 1 for s in switches]
+    assert sched[:, 1].tolist() == [0.0, 1.0]
     # the replay reproduces the run
     assert_same_records(frame, replay_records(session.folder))
     assert np.all(frame["training"].to_numpy() == [True, True, False])

@@ -126,8 +126,10 @@ def test_calibration_recovers_a_simulated_persons_parameters(tmp_path):
     tol = {"delay_median": 0.1, "delay_sigma": 0.2, "mistake": 0.08, "attend": 0.07,
            "drop_negative": 0.3, "positive_share": 0.04, "presses_per_judgement": 0.2}
     for k, t in tol.items():
+        print(f"{k}: fitted {e[k]:.4f} [{ci[k][0]:.4f}, {ci[k][1]:.4f}], done {true[k]:.4f}")
         assert abs(e[k] - true[k]) < t, (k, e[k], true[k])
         assert ci[k][0] <= e[k] <= ci[k][1], (k, ci[k], e[k])
+    print(cal.info["presses_share"], cal.info["judgements"])
     assert cal.info["delay_identified_share"] > 0.3
     assert abs(e["repeat_gap"] - REPEAT_GAP) < 0.04
 

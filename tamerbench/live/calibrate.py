@@ -50,6 +50,9 @@ BURST_GAP = 0.15
 """Default gap (seconds) under which same-sign presses are one judgement."""
 N_BOOT = 200
 """Default bootstrap resamples."""
+MAX_PRESSES_SHARE = 0.1
+"""The preset's ``max_presses``: the largest press count of at least this share of the
+judgements (rarer, larger counts are mostly two judgements closer than the burst gap)."""
 PARAMS = ("delay_median", "delay_sigma", "mistake", "attend", "drop_negative",
           "presses_per_judgement", "repeat_gap", "positive_share", "presses_per_step",
           "presses_per_second", "fatigue_rate")
@@ -301,6 +304,7 @@ def calibrate(log: Path, study: Path | None = None, *, tolerance: float = 0.0,
             "tolerance": tolerance, "burst_gap": burst_gap, "delay_window": [delay_lo, delay_hi],
             "n_boot": n_boot, "seed": seed, "level": level,
             "max_presses_seen": int(count.max()),
+            "presses_share": {int(n): float(np.mean(count == n)) for n in np.unique(count)},
             "oracle_approval_share": float(np.mean(steps.oracle_sign[steps.training] > 0))}
     return Calibration(estimates=point, ci=ci, info=info)
 
@@ -311,8 +315,8 @@ def preset_toml(cal: Calibration) -> str:
     fat = e["fatigue_rate"]
     lo, _ = cal.ci["fatigue_rate"]
     fatigue = 1.0 / fat if math.isfinite(fat) and fat > 0 and lo > 0 else 0.0
-    extra = e["presses_per_judgement"] - 1.0
-    max_presses = int(min(3, max(1, cal.info["max_presses_seen"]))) if extra > 0.05 else 1
+    common = [n for n, share in cal.info["presses_share"].items() if share >= MAX_PRESSES_SHARE]
+    max_presses = int(min(3, max([1, *common])))
 
     def f(x: float, d: int = 4) -> str:
         return repr(round(float(x), d)) if math.isfinite(x) else "0.0"
