@@ -12,6 +12,7 @@ fit must recover.
 
 from __future__ import annotations
 
+import json
 import math
 import threading
 import time
@@ -129,7 +130,6 @@ def test_calibration_recovers_a_simulated_persons_parameters(tmp_path):
         print(f"{k}: fitted {e[k]:.4f} [{ci[k][0]:.4f}, {ci[k][1]:.4f}], done {true[k]:.4f}")
         assert abs(e[k] - true[k]) < t, (k, e[k], true[k])
         assert ci[k][0] <= e[k] <= ci[k][1], (k, ci[k], e[k])
-    print(cal.info["presses_share"], cal.info["judgements"])
     assert cal.info["delay_identified_share"] > 0.3
     assert abs(e["repeat_gap"] - REPEAT_GAP) < 0.04
 
@@ -145,3 +145,14 @@ def test_calibration_recovers_a_simulated_persons_parameters(tmp_path):
     assert spec.trainer.max_presses == 2
     md = report_md(cal)
     assert "delay_median" in md and "cannot identify" in md
+
+    # the command writes the preset, the report and the numbers
+    from tamerbench.cli import main
+
+    out = tmp_path / "calibration-person"
+    assert main(["calibrate", "--log", str(folder / params.LOG_NAME), "--out", str(out),
+                 "--n-boot", "20"]) == 0
+    assert {p.name for p in out.iterdir()} == {"preset.toml", "report.md", "calibration.json"}
+    doc = json.loads((out / "calibration.json").read_text())
+    assert doc["info"]["judgements"] == cal.info["judgements"]
+    assert doc["estimates"]["delay_median"] == pytest.approx(e["delay_median"])

@@ -255,6 +255,12 @@ def calibrate(log: Path, study: Path | None = None, *, tolerance: float = 0.0,
     from tamerbench.trainers.core import REPLAY_TIME
     from tamerbench.trainers.replay import load_log
 
+    if not 0.0 <= tolerance <= 1.0:
+        raise UserError(f"--tolerance must be in [0, 1], got {tolerance}")
+    if not burst_gap > 0.0:
+        raise UserError(f"--burst-gap must be positive (seconds), got {burst_gap}")
+    if n_boot < 10:
+        raise UserError(f"--n-boot must be at least 10, got {n_boot}")
     log = Path(log)
     study = Path(study) if study is not None else log.with_name("study.toml")
     for path, what in ((log, "reward log"), (study, "session study (study.toml)")):
@@ -375,12 +381,6 @@ def report_md(cal: Calibration) -> str:
 
 def cli_calibrate_log(args: Any) -> int:
     """``tamerbench calibrate --log``: write preset.toml, report.md and calibration.json."""
-    if not 0.0 <= args.tolerance <= 1.0:
-        raise UserError(f"--tolerance must be in [0, 1], got {args.tolerance}")
-    if not args.burst_gap > 0.0:
-        raise UserError(f"--burst-gap must be positive (seconds), got {args.burst_gap}")
-    if args.n_boot < 10:
-        raise UserError(f"--n-boot must be at least 10, got {args.n_boot}")
     cal = calibrate(Path(args.log), Path(args.study) if args.study else None,
                     tolerance=args.tolerance, burst_gap=args.burst_gap,
                     n_boot=args.n_boot, seed=args.seed)
