@@ -10,7 +10,8 @@ What a session leaves in ``<out>/<name>/`` (docs/live.md):
 
 - ``study.toml``: the session as a one-run study (``trainer.preset = "replay"`` of its own
   log); running it replays the session;
-- ``reward-log.csv``, ``presses.csv``: the reward log and every press (:mod:`.presses`);
+- ``reward-log.csv``, ``presses.csv``: the reward log (the presses on the clock and the
+  training control's changes, step by step) and every press (:mod:`.presses`);
 - ``manifest.json``, ``params.parquet`` and ``episodes/``: the results store of the completed
   episodes (:mod:`tamerbench.results`), with the trainer's diagnostics columns;
 - ``hhat.model``: a linear Ĥ's weights after the last completed episode, a JSON array in
