@@ -142,7 +142,10 @@ def test_calibration_recovers_a_simulated_persons_parameters(tmp_path):
     spec = parse_study(text, tmp_path).specs[0]
     assert spec.trainer.delay == "lognormal"
     assert spec.trainer.delay_median == pytest.approx(e["delay_median"], abs=1e-4)
-    assert spec.trainer.max_presses == 2
+    # the person repeats at random, the model by margin: with tolerance 0 every approval
+    # would repeat, more than the person did, so the repeats are left out (and said so)
+    assert spec.trainer.max_presses == 1
+    assert "repeats left out" in preset_toml(cal)
     md = report_md(cal)
     assert "delay_median" in md and "cannot identify" in md
 

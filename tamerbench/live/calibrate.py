@@ -51,8 +51,8 @@ BURST_GAP = 0.15
 N_BOOT = 200
 """Default bootstrap resamples."""
 MAX_PRESSES_SHARE = 0.1
-"""The preset's ``max_presses``: the largest press count of at least this share of the
-judgements (rarer, larger counts are mostly two judgements closer than the burst gap)."""
+"""Press counts held by fewer judgements than this share are not fitted (rarer, larger
+counts are mostly two judgements closer than the burst gap)."""
 PARAMS = ("delay_median", "delay_sigma", "mistake", "attend", "drop_negative",
           "presses_per_judgement", "repeat_gap", "positive_share", "presses_per_step",
           "presses_per_second", "fatigue_rate")
@@ -231,6 +231,57 @@ def estimate(steps: SessionSteps, t0: np.ndarray, sign: np.ndarray, count: np.nd
             "_identified": float(np.mean(identified)) if identified.size else math.nan}
 
 
+def _margins(z: np.ndarray, tolerance: float) -> tuple[np.ndarray, np.ndarray]:
+    """The model's margins ``r`` (approvals, disapprovals) at the oracle's ``z``.
+
+    As ``tamerbench.trainers.model.press_count`` computes them.
+    """
+    appr = z >= -tolerance
+    r_a = (z[appr] + tolerance) / tolerance if tolerance > 0 else np.ones(int(appr.sum()))
+    r_d = (-tolerance - z[~appr]) / (1 - tolerance) if tolerance < 1 else np.ones(
+        int((~appr).sum()))
+    return np.clip(r_a, 0, 1), np.clip(r_d, 0, 1)
+
+
+def intensity(steps: SessionSteps, tolerance: float, positive_share: float,
+              count: np.ndarray) -> dict[str, Any]:
+    """``max_presses``, ``press2``, ``press3`` giving the observed press counts, if possible.
+
+    The model gives a judgement ``1 + [r >= press2] + [r >= press3]`` presses (at most
+    ``max_presses``), ``r`` its margin from the threshold: its share of judgements with at
+    least ``n`` presses is ``positive_share · P(r_approve >= press_n) + (1 -
+    positive_share) · P(r_disapprove >= press_n)`` over the training steps' oracle
+    margins. Each ``press_n`` is the smallest threshold whose share does not exceed the
+    observed one; when even ``press_n = 1`` gives more (e.g. tolerance 0: every approval
+    has margin 1), the model cannot represent the person's repeats and they are left out.
+    """
+    r_a, r_d = _margins(steps.z[steps.training], tolerance)
+
+    def share(th: float) -> float:
+        pa = float(np.mean(r_a >= th)) if r_a.size else 0.0
+        pd = float(np.mean(r_d >= th)) if r_d.size else 0.0
+        return positive_share * pa + (1 - positive_share) * pd
+
+    out: dict[str, Any] = {"max_presses": 1, "press2": 1.0, "press3": 1.0, "note": ""}
+    for n, key in ((2, "press2"), (3, "press3")):
+        observed = float(np.mean(count >= n)) if count.size else 0.0
+        if observed < MAX_PRESSES_SHARE:
+            break
+        if share(1.0) > observed + 0.02:
+            out["note"] = (f"{observed:.1%} of judgements have {n}+ presses, but with "
+                           f"tolerance {tolerance} the model gives at least {share(1.0):.1%} "
+                           f"{n}+ presses (its repeats follow the margin from the "
+                           "threshold): repeats left out of the preset")
+            break
+        grid = np.linspace(0.0, 1.0, 1001)
+        ok = [th for th in grid if share(th) <= observed + 1e-12]
+        out[key] = float(ok[0]) if ok else 1.0
+        out["max_presses"] = n
+    if out["max_presses"] >= 2 and out["press3"] < out["press2"]:
+        out["press3"] = out["press2"]
+    return out
+
+
 @dataclass
 class Calibration:
     """A fitted trainer: estimates, bootstrap intervals and what the fit saw."""
@@ -311,7 +362,8 @@ def calibrate(log: Path, study: Path | None = None, *, tolerance: float = 0.0,
             "n_boot": n_boot, "seed": seed, "level": level,
             "max_presses_seen": int(count.max()),
             "presses_share": {int(n): float(np.mean(count == n)) for n in np.unique(count)},
-            "oracle_approval_share": float(np.mean(steps.oracle_sign[steps.training] > 0))}
+            "oracle_approval_share": float(np.mean(steps.oracle_sign[steps.training] > 0)),
+            "intensity": intensity(steps, tolerance, point["positive_share"], count)}
     return Calibration(estimates=point, ci=ci, info=info)
 
 
@@ -321,8 +373,8 @@ def preset_toml(cal: Calibration) -> str:
     fat = e["fatigue_rate"]
     lo, _ = cal.ci["fatigue_rate"]
     fatigue = 1.0 / fat if math.isfinite(fat) and fat > 0 and lo > 0 else 0.0
-    common = [n for n, share in cal.info["presses_share"].items() if share >= MAX_PRESSES_SHARE]
-    max_presses = int(min(3, max([1, *common])))
+    inten = cal.info["intensity"]
+    max_presses = int(inten["max_presses"])
 
     def f(x: float, d: int = 4) -> str:
         return repr(round(float(x), d)) if math.isfinite(x) else "0.0"
@@ -342,7 +394,10 @@ def preset_toml(cal: Calibration) -> str:
              f"fatigue_seconds = {f(fatigue, 1)}",
              f"max_presses = {max_presses}"]
     if max_presses > 1:
-        lines.append(f"min_gap = {f(e['repeat_gap'])}")
+        lines += [f"press2 = {f(inten['press2'])}", f"press3 = {f(inten['press3'])}",
+                  f"min_gap = {f(e['repeat_gap'])}"]
+    if inten["note"]:
+        lines.append(f"# {inten['note']}")
     return "\n".join(lines) + "\n"
 
 
@@ -370,8 +425,11 @@ def report_md(cal: Calibration) -> str:
         "- The person's knowledge apart from the oracle: `mistake` lumps sign flips, "
         "judgement noise (`temperature`, `tolerance`, `band`, `bias`) and disagreement "
         "with the oracle; `knowledge`, `noise` and the judgement shape are not fitted.",
-        "- Intensity thresholds (`press2`, `press3`): only presses per judgement and the "
-        "largest count are seen, not what margin triggers them.",
+        "- Why the person repeats: the model ties repeats to the judgement's margin from "
+        "the threshold (`press2`, `press3`, fitted to the observed share of repeated "
+        "judgements where the model can give it"
+        + (f"; here: {info['intensity']['note']}" if info["intensity"]["note"] else "")
+        + ").",
         "- `press_mode`, the duty cycle, and `habituation` (policy-dependent feedback); "
         "pauses appear as the session's training control, not as trainer parameters.",
         "- `attend` and `drop_negative` assume the trainer is never busy (`min_gap` drops) "
