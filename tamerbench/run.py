@@ -955,8 +955,8 @@ class Engine:
     executed: bool = False
     stepped: bool = False
     #: A live session's training control from its replay log (``load_schedule``'s rows
-    #: ``[step, on, time, wall_time]``), ``None`` without one: the run then trains per step
-    #: by :func:`default_training` and :func:`execute` steps it from Python.
+    #: ``[step, on, time, wall_time]``; ``None`` without one). With one, every step trains
+    #: as :func:`default_training` says and :func:`execute` steps the run from Python.
     schedule: np.ndarray | None = None
     #: Steps taken so far, over every episode (phase 1 included): the control's step index.
     steps_taken: int = 0
