@@ -34,7 +34,7 @@ import sys
 import time
 import traceback
 from collections import deque
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -44,7 +44,7 @@ from tamerbench import results
 from tamerbench.errors import UserError
 from tamerbench.progress import Progress
 from tamerbench.spec import RunSpec
-from tamerbench.study import Study, load_study, max_env_steps
+from tamerbench.study import STEPS_PER_SECOND, Study, load_study, max_env_steps
 
 RunFn = Callable[[RunSpec], dict[str, np.ndarray]]
 Outcome = tuple[str, dict[str, np.ndarray] | None, str | None]
@@ -53,7 +53,6 @@ Item = tuple[str, RunSpec]  # (run_id, spec)
 BACKENDS = ("ray", "serial")
 MAX_RETRIES = 3
 TASK_SECONDS = 4.0
-STEPS_PER_SECOND = 1e6
 TASKS_PER_SLOT = 4
 HEAD_TIMEOUT = 3.0
 SERIAL_AHEAD = 16
@@ -105,24 +104,27 @@ def run_batch(specs: Sequence[RunSpec], run_fn: RunFn | None = None,
 
 
 def batches(specs: Sequence[RunSpec], slots: int, task_seconds: float = TASK_SECONDS,
-            speed: float = STEPS_PER_SECOND) -> list[list[RunSpec]]:
+            speed: float | None = None) -> list[list[RunSpec]]:
     """Group runs, in order, into tasks of about ``task_seconds`` of estimated work.
 
-    Cost is estimated as :func:`~tamerbench.study.max_env_steps` / ``speed``. A task holds
-    at most ``len(specs) / (TASKS_PER_SLOT * slots)`` runs, so small studies still spread
-    over every slot.
+    Cost is estimated as :func:`~tamerbench.study.max_env_steps` / ``speed``, by default
+    the run's task's measured speed (:data:`tamerbench.study.STEPS_PER_SECOND`). A task
+    holds at most ``len(specs) / (TASKS_PER_SLOT * slots)`` runs, so small studies still
+    spread over every slot.
     """
-    return [[specs[i] for i in g] for g in _groups([max_env_steps(s) for s in specs], slots,
-                                                   task_seconds, speed)]
+    return [[specs[i] for i in g] for g in _groups(_costs(specs, speed), slots, task_seconds)]
 
 
-def _groups(steps: Sequence[int], slots: int, task_seconds: float,
-            speed: float) -> list[list[int]]:
-    cap = max(1, math.ceil(len(steps) / (TASKS_PER_SLOT * max(slots, 1))))
+def _costs(specs: Iterable[RunSpec], speed: float | None = None) -> list[float]:
+    """Estimated seconds of each run on one core: its step bound over its task's speed."""
+    return [max_env_steps(s) / (speed or STEPS_PER_SECOND[s.task]) for s in specs]
+
+
+def _groups(costs: Sequence[float], slots: int, task_seconds: float) -> list[list[int]]:
+    cap = max(1, math.ceil(len(costs) / (TASKS_PER_SLOT * max(slots, 1))))
     out: list[list[int]] = []
     cost = 0.0
-    for i, n in enumerate(steps):
-        c = n / speed
+    for i, c in enumerate(costs):
         if not out or len(out[-1]) >= cap or cost + c > task_seconds:
             out.append([])
             cost = 0.0
@@ -610,8 +612,7 @@ def _execute(pending: list[Item], sink: _Sink, backend: str, run_fn: RunFn | Non
                 from tamerbench.run import warm_cache
 
                 warm_cache(s for _, s in pending)
-            groups = _groups([max_env_steps(s) for _, s in pending], slots, TASK_SECONDS,
-                             STEPS_PER_SECOND)
+            groups = _groups(_costs(s for _, s in pending), slots, TASK_SECONDS)
             _run_ray([[pending[i] for i in g] for g in groups], sink, run_fn,
                      slots if strict else 2 * slots)
         sink.store.flush()

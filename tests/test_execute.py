@@ -340,6 +340,22 @@ def test_batches(tmp_path):
     assert all(len(g) == 1 for g in batches(specs, slots=2, task_seconds=1e-9))
 
 
+def test_batches_cost_runs_at_their_tasks_speed():
+    # the same step bound costs STEPS_PER_SECOND's ratio more seconds on cart pole
+    from dataclasses import replace
+
+    from tamerbench.spec import RunSpec
+    from tamerbench.study import STEPS_PER_SECOND, max_env_steps
+
+    mc = [RunSpec(task="mountain_car", episodes=10, max_steps=1000, seed=1, replicate=r)
+          for r in range(64)]
+    cp = [replace(s, task="cart_pole") for s in mc]
+    seconds = max_env_steps(mc[0]) / STEPS_PER_SECOND["cart_pole"]  # one cart-pole run
+    assert max_env_steps(cp[0]) == max_env_steps(mc[0])
+    assert all(len(g) == 1 for g in batches(cp, slots=1, task_seconds=1.5 * seconds))
+    assert max(len(g) for g in batches(mc, slots=1, task_seconds=1.5 * seconds)) > 1
+
+
 def test_progress_plain_lines_every_interval():
     now = [0.0]
     stream = io.StringIO()
