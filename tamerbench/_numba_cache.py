@@ -41,16 +41,47 @@ def source_digest(root: Path = PACKAGE) -> str:
     return h.hexdigest()[:16]
 
 
+def folder() -> Path:
+    """The cache folder compiled code uses: ``NUMBA_CACHE_DIR`` if set, else the digest's."""
+    if os.environ.get("NUMBA_CACHE_DIR"):
+        return Path(os.environ["NUMBA_CACHE_DIR"])
+    base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
+    return base / "tamerbench" / "numba" / source_digest()
+
+
 def configure() -> None:
     """Point numba's cache at ``$XDG_CACHE_HOME/tamerbench/numba/<source digest>``."""
     if os.environ.get("NUMBA_CACHE_DIR"):
         return
     from numba.core import config
 
-    base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
-    folder = base / "tamerbench" / "numba" / source_digest()
+    path = folder()
     try:
-        folder.mkdir(parents=True, exist_ok=True)
+        path.mkdir(parents=True, exist_ok=True)
     except OSError:
         return
-    config.CACHE_DIR = str(folder)
+    config.CACHE_DIR = str(path)
+
+
+def adopt(src: Path) -> int:
+    """Copy into :func:`folder` the cache files of ``src`` that it lacks; return how many.
+
+    ``src`` is a ``NUMBA_CACHE_DIR`` filled by the same source (numba lays both out alike).
+    Each file appears whole (written aside, then renamed) and files already there are
+    kept, so processes using the folder meanwhile are safe.
+    """
+    dst = folder()
+    copied = 0
+    for path in sorted(src.rglob("*")):
+        target = dst / path.relative_to(src)
+        if not path.is_file() or target.exists():
+            continue
+        try:
+            target.parent.mkdir(parents=True, exist_ok=True)
+            tmp = target.with_name(f".{target.name}.{os.getpid()}.tmp")
+            tmp.write_bytes(path.read_bytes())
+            os.replace(tmp, target)
+        except OSError:
+            continue
+        copied += 1
+    return copied

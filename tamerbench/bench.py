@@ -21,6 +21,7 @@ import sys
 import tempfile
 import time
 from dataclasses import replace
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -108,12 +109,17 @@ def compile_times(names: list[str]) -> dict[str, float]:
     """One episode of each named run in a fresh process: empty cache, then the warm one.
 
     ``compile_s`` is therefore numba's compile time of the run loop as a whole (every
-    specialisation these runs need), ``load_s`` its cache load, each plus a few runs.
+    specialisation these runs need), ``load_s`` its cache load, each plus a few runs. The
+    compiled code then joins this process's cache folder, so a first ``bench`` compiles
+    once, not twice.
     """
+    from tamerbench import _numba_cache
+
     with tempfile.TemporaryDirectory() as cache:
         env = dict(os.environ, NUMBA_CACHE_DIR=cache)
         cold = _child(names, 1, env)
         warm = _child(names, 1, env)
+        _numba_cache.adopt(Path(cache))  # the rows below load it instead of compiling again
     return {"compile_s": cold["seconds"], "load_s": warm["seconds"]}
 
 

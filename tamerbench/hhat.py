@@ -30,7 +30,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from tamerbench._jit import kernel, runtime
+from tamerbench._jit import kernel
 from tamerbench.features import RBF, sa_value, sa_values
 from tamerbench.spec import HHAT_KINDS
 
@@ -245,7 +245,7 @@ def knn_add(m: KnnModel, action: int, state: np.ndarray, label: float) -> None:
         _rebuild(m, action)
 
 
-@runtime  # sorting needs numba's runtime
+@kernel
 def knn_predict(m: KnnModel, state: np.ndarray, out: np.ndarray) -> None:
     """Write every action's H-hat: the mean label of its k nearest samples (0.0 if none).
 
@@ -257,22 +257,40 @@ def knn_predict(m: KnnModel, state: np.ndarray, out: np.ndarray) -> None:
         if size == 0:
             out[a] = 0.0
             continue
-        chosen = m.heap_i[:size]
-        chosen.sort()  # in place: the heap is rebuilt by every search
+        chosen = m.heap_i
+        _sort_ascending(chosen, size)  # in place: the heap is rebuilt by every search
         total = 0.0
         for j in range(size):
             total += m.labels[a, chosen[j]]
         out[a] = total / size
 
 
-@runtime  # sorting needs numba's runtime
+@kernel
 def knn_neighbours(m: KnnModel, action: int, state: np.ndarray, out: np.ndarray) -> int:
     """Write the insertion indices of ``action``'s k nearest samples, ascending; return k."""
     _normalise(m, state)
     size = _search(m, action)
-    m.heap_i[:size].sort()
-    out[:size] = m.heap_i[:size]
+    _sort_ascending(m.heap_i, size)
+    for j in range(size):
+        out[j] = m.heap_i[j]
     return size
+
+
+@kernel
+def _sort_ascending(a: np.ndarray, n: int) -> None:
+    """Sort ``a[:n]`` ascending in place (insertion sort: n is k, a few dozen at most).
+
+    Written out rather than ``ndarray.sort`` so that k-NN prediction needs neither numba's
+    runtime nor its sorting code (several seconds of compiling); distinct indices sort to
+    the same order whatever the algorithm.
+    """
+    for i in range(1, n):
+        x = a[i]
+        j = i - 1
+        while j >= 0 and a[j] > x:
+            a[j + 1] = a[j]
+            j -= 1
+        a[j + 1] = x
 
 
 @kernel

@@ -56,3 +56,20 @@ def test_editing_the_report_keeps_the_cache_key(tmp_path):
     before = source_digest(tmp_path)
     (tmp_path / "report" / "render.py").write_text("y = 3\n")
     assert source_digest(tmp_path) == before
+
+
+def test_adopt_copies_missing_cache_files_and_keeps_existing(tmp_path, monkeypatch):
+    from tamerbench._numba_cache import adopt, folder
+
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "user"))
+    src = tmp_path / "fresh"
+    (src / "mod_abc").mkdir(parents=True)
+    (src / "mod_abc" / "f-1.py311.nbi").write_bytes(b"index")
+    (src / "mod_abc" / "f-1.py311.1.nbc").write_bytes(b"new data")
+    (folder() / "mod_abc").mkdir(parents=True)
+    (folder() / "mod_abc" / "f-1.py311.1.nbc").write_bytes(b"old data")
+    assert adopt(src) == 1
+    assert (folder() / "mod_abc" / "f-1.py311.nbi").read_bytes() == b"index"
+    assert (folder() / "mod_abc" / "f-1.py311.1.nbc").read_bytes() == b"old data"
+    assert sorted(p.name for p in folder().rglob("*")) == ["f-1.py311.1.nbc", "f-1.py311.nbi",
+                                                           "mod_abc"]
