@@ -9,9 +9,12 @@ before the run and outlives it. A :func:`kernel` is therefore compiled without n
 runtime (``_nrt=False``, numba's own option for allocation-free code): inside compiled
 code the caller's references keep the arrays alive.
 
-Called from Python, a function compiled that way would never release the arrays it was
-given, so a kernel's Python calls go to a twin compiled with the runtime on; compiled
-callers get the kernel itself.
+Called from Python, a function compiled that way would never release what it was given
+(a random generator's reference, for one), so a kernel's Python calls go to a twin compiled
+with the runtime on; compiled callers get the kernel itself. A kernel is therefore
+compiled without the wrappers numba otherwise builds for calls from Python and from C
+(``no_cpython_wrapper``, ``no_cfunc_wrapper``): nothing would call them, and for the
+loop's large tuples of arrays their unboxing code is a measurable part of compiling.
 
 Rules for a kernel:
 
@@ -42,6 +45,10 @@ from numba import njit  # noqa: E402
 from numba.core import config  # noqa: E402
 from numba.core.registry import CPUDispatcher  # noqa: E402
 
+#: Options of a kernel that its Python twin does not take: no runtime, and no wrappers for
+#: calls from Python or C (only compiled code calls a kernel; Python calls go to the twin).
+_KERNEL_ONLY = {"_nrt": False, "no_cpython_wrapper": True, "no_cfunc_wrapper": True}
+
 
 class KernelDispatcher(CPUDispatcher):
     """A dispatcher compiled without numba's runtime whose Python calls use a twin with it."""
@@ -52,7 +59,7 @@ class KernelDispatcher(CPUDispatcher):
         """Run the twin compiled with the runtime, which releases what Python passed in."""
         twin = self._from_python
         if twin is None:
-            options = {k: v for k, v in self.targetoptions.items() if k != "_nrt"}
+            options = {k: v for k, v in self.targetoptions.items() if k not in _KERNEL_ONLY}
             twin = self._from_python = njit(cache=True, _nrt=True, **options)(
                 _renamed(self.py_func, "__from_python"))
         return twin(*args, **kwargs)
@@ -75,7 +82,7 @@ def kernel(fn: Callable[..., Any] | None = None, **options: Any) -> Any:
         if config.DISABLE_JIT:
             return func
         disp = KernelDispatcher(py_func=func, locals={},
-                                targetoptions={**options, "_nrt": False})
+                                targetoptions={**options, **_KERNEL_ONLY})
         disp.enable_caching()
         return disp
 

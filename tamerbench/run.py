@@ -349,7 +349,7 @@ def _learn_ready(cfg: LoopConfig, md: Model, fb: Feedback, t_now: float, flush: 
                     fb.step_idx[slot], fb.step_val[slot], fb.step_k[slot], label, cfg.hhat_lr)
 
 
-@kernel
+@kernel(inline="always")
 def _human_before(cfg: LoopConfig, md: Model, fb: Feedback, wk: Work, action: int,
                   training: bool) -> None:
     """At the start of a step: deliver due rewards, learn ready samples, log this step."""
@@ -373,7 +373,7 @@ def _human_before(cfg: LoopConfig, md: Model, fb: Feedback, wk: Work, action: in
         fb.step_k[slot] = hk
 
 
-@kernel
+@kernel(inline="always")
 def _trainer_step(fb: Feedback, wk: Work, action: int, next_state: np.ndarray,
                   rng: np.random.Generator, episode: int, step: int) -> int:
     """After the env step of a training step: the trainer judges it (events queued)."""
@@ -381,7 +381,7 @@ def _trainer_step(fb: Feedback, wk: Work, action: int, next_state: np.ndarray,
                         wk.state, action, next_state, rng, fb.queue)
 
 
-@kernel
+@kernel(inline="always")
 def _take_inbox(cfg: LoopConfig, fb: Feedback) -> int:
     """A live training step: the person's events of this step join the queue (as replayed).
 
@@ -403,7 +403,7 @@ def _take_inbox(cfg: LoopConfig, fb: Feedback) -> int:
     return events
 
 
-@kernel
+@kernel(inline="always")
 def _influence_step(cfg: LoopConfig, inf: Influence, wk: Work, action: int,
                     training: bool) -> None:
     """Eligibility traces grow on training steps and decay on the others (§4.1)."""
@@ -418,7 +418,7 @@ def _influence_step(cfg: LoopConfig, inf: Influence, wk: Work, action: int,
 # ----------------------------------------------------------------------------- one step
 
 
-@kernel
+@kernel(inline="always")
 def _mark(cfg: LoopConfig, rbf: RBF, lr: Learner, action: int, idx: np.ndarray,
           val: np.ndarray, k: int) -> None:
     raise_traces(lr, rbf.block, rbf.n_state, rbf.bias, action, idx, val, k, cfg.trace_mode)
@@ -426,7 +426,7 @@ def _mark(cfg: LoopConfig, rbf: RBF, lr: Learner, action: int, idx: np.ndarray,
         zero_other_traces(lr, rbf.block, rbf.n_state, cfg.n_actions, action, idx, k)
 
 
-@kernel
+@kernel(inline="always")
 def _agree(cfg: LoopConfig, q: np.ndarray, h: np.ndarray) -> int:
     """1 if argmax Ĥ equals argmax Q at this state (first index on ties), else 0."""
     bh, bq = 0, 0
@@ -524,7 +524,7 @@ def _step(cfg: LoopConfig, tech: int, rbf: RBF, lr: Learner, md: Model, fb: Feed
 # ----------------------------------------------------------------------------- one episode
 
 
-@kernel
+@kernel(inline="always")
 def _episode(cfg: LoopConfig, tech: int, rbf: RBF, lr: Learner, md: Model, fb: Feedback,
              inf: Influence, cur: Work, nxt: Work, p: Progress, epsilon: float, beta_ep: float,
              training: bool, rng_env: np.random.Generator, rng_agent: np.random.Generator,
@@ -537,14 +537,14 @@ def _episode(cfg: LoopConfig, tech: int, rbf: RBF, lr: Learner, md: Model, fb: F
     return p
 
 
-@kernel
+@kernel(inline="always")
 def _in_window(cfg: LoopConfig, ep: int) -> bool:
     """Whether counted episode ``ep`` (0-based) trains: the simultaneous window (§4)."""
     return cfg.mode == SIMULTANEOUS and cfg.train_start <= ep < cfg.train_start + \
         cfg.train_episodes
 
 
-@kernel
+@kernel(inline="always")
 def _start_counted(cfg: LoopConfig, hu: Human, rs: RunState) -> None:
     """Before the first counted episode: initial epsilon and Ĥ's oracle agreement."""
     rs.epsilon[0] = cfg.epsilon
@@ -553,7 +553,7 @@ def _start_counted(cfg: LoopConfig, hu: Human, rs: RunState) -> None:
         rs.phase1_agreement[0] = rs.agreement[0]
 
 
-@kernel
+@kernel(inline="always")
 def _begin_counted(cfg: LoopConfig, rbf: RBF, lr: Learner, hu: Human, cur: Work,
                    rs: RunState, rng_env: np.random.Generator,
                    rng_agent: np.random.Generator, ep: int) -> Progress:
@@ -564,7 +564,7 @@ def _begin_counted(cfg: LoopConfig, rbf: RBF, lr: Learner, hu: Human, cur: Work,
                   rs.beta[0], rng_env, rng_agent)
 
 
-@kernel
+@kernel(inline="always")
 def _end_counted(cfg: LoopConfig, lr: Learner, hu: Human, rec: Records, rs: RunState,
                  ep: int, p: Progress) -> None:
     """After counted episode ``ep``: fold traces, decay eligibility, write its records."""
@@ -579,7 +579,7 @@ def _end_counted(cfg: LoopConfig, lr: Learner, hu: Human, rec: Records, rs: RunS
     rs.epsilon[0] *= cfg.epsilon_decay
 
 
-@kernel
+@kernel(inline="always")
 def _begin_phase1(cfg: LoopConfig, rbf: RBF, lr: Learner, hu: Human, cur: Work,
                   rs: RunState, rng_train: np.random.Generator, first: bool) -> Progress:
     """Start a sequential phase-1 episode: TAMER only, greedy, the training stream (§3)."""
@@ -589,14 +589,14 @@ def _begin_phase1(cfg: LoopConfig, rbf: RBF, lr: Learner, hu: Human, cur: Work,
                   rng_train, rng_train)
 
 
-@kernel
+@kernel(inline="always")
 def _end_phase1_episode(rs: RunState, p: Progress) -> None:
     """Add a finished phase-1 episode to the phase's totals."""
     rs.phase1_steps[0] += p.steps
     rs.phase1_events[0] += p.feedback_events
 
 
-@kernel
+@kernel(inline="always")
 def _end_phase1(cfg: LoopConfig, hu: Human, rs: RunState) -> None:
     """After phase 1: learn every pending step, drop undelivered rewards; Ĥ is then frozen.
 
@@ -616,7 +616,7 @@ def _end_phase1(cfg: LoopConfig, hu: Human, rs: RunState) -> None:
 # ----------------------------------------------------------------------------- the run
 
 
-@kernel
+@kernel(inline="always")
 def _train_phase(cfg: LoopConfig, rbf: RBF, lr: Learner, hu: Human, cur: Work, nxt: Work,
                  rs: RunState, rng_train: np.random.Generator,
                  rng_trainer: np.random.Generator) -> None:
@@ -647,7 +647,7 @@ def _run_episodes(cfg: LoopConfig, rbf: RBF, lr: Learner, hu: Human, cur: Work, 
         _end_counted(cfg, lr, hu, rec, rs, ep, p)
 
 
-@kernel
+@kernel(inline="always")
 def _record(rec: Records, ep: int, p: Progress, has_hhat: bool) -> None:
     rec.reward[ep] = p.reward
     rec.steps[ep] = p.steps
@@ -660,7 +660,7 @@ def _record(rec: Records, ep: int, p: Progress, has_hhat: bool) -> None:
     rec.agreement[ep] = p.agree / p.steps if has_hhat else np.nan
 
 
-@kernel
+@kernel(inline="always")
 def _diagnostics_start(fb: Feedback, rs: RunState) -> None:
     """Trainer totals at an episode's start; the credit log restarts."""
     fb.credit_log[:] = 0.0
@@ -669,7 +669,7 @@ def _diagnostics_start(fb: Feedback, rs: RunState) -> None:
     rs.active[0] = active
 
 
-@kernel
+@kernel(inline="always")
 def _record_diagnostics(rec: Records, ep: int, fb: Feedback, rs: RunState) -> None:
     """Presses, active seconds, credit accuracy and oracle agreement of episode ``ep``."""
     _, presses, active = trainer_counts(fb.trainer)
@@ -680,7 +680,7 @@ def _record_diagnostics(rec: Records, ep: int, fb: Feedback, rs: RunState) -> No
     rec.oracle_agreement[ep] = rs.agreement[0]
 
 
-@kernel
+@kernel(inline="always")
 def _record_phase1(rec: Records, ep: int, rs: RunState) -> None:
     """The run's sequential phase-1 diagnostics, on the row of episode ``ep``."""
     rec.phase1_steps[ep] = rs.phase1_steps[0]
