@@ -13,8 +13,8 @@ Called from Python, a function compiled that way would never release what it was
 (a random generator's reference, for one), so a kernel's Python calls go to a twin compiled
 with the runtime on; compiled callers get the kernel itself. A kernel is therefore
 compiled without the wrappers numba otherwise builds for calls from Python and from C
-(``no_cpython_wrapper``, ``no_cfunc_wrapper``): nothing would call them, and for the
-loop's large tuples of arrays their unboxing code is a measurable part of compiling.
+(``no_cpython_wrapper``, ``no_cfunc_wrapper``): nothing would call them, and each is
+code to generate and optimise (for the loop's tuples of arrays, large unboxing code).
 
 Rules for a kernel:
 

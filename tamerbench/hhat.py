@@ -280,9 +280,9 @@ def knn_neighbours(m: KnnModel, action: int, state: np.ndarray, out: np.ndarray)
 def _sort_ascending(a: np.ndarray, n: int) -> None:
     """Sort ``a[:n]`` ascending in place (insertion sort: n is k, a few dozen at most).
 
-    Written out rather than ``ndarray.sort`` so that k-NN prediction needs neither numba's
-    runtime nor its sorting code (several seconds of compiling); distinct indices sort to
-    the same order whatever the algorithm.
+    Written out rather than ``ndarray.sort`` so that k-NN prediction is a kernel and needs
+    neither numba's runtime nor its six sorting functions; distinct indices sort to the
+    same order whatever the algorithm.
     """
     for i in range(1, n):
         x = a[i]
