@@ -31,11 +31,15 @@ def test_cart_pole_knn_rows_exist_and_use_knn():
         assert spec.trainer.preset == "typical" and spec.train_episodes > 0
 
 
-def test_compile_is_measured_once_for_all_rows(monkeypatch):
+def test_compile_is_measured_once_for_all_rows(monkeypatch, tmp_path):
     calls = []
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "user"))
 
     def fake_child(names, episodes, env):
         calls.append((tuple(names), episodes, env.get("NUMBA_CACHE_DIR")))
+        if len(calls) == 1:  # the cold process compiles into its empty cache
+            (Path(env["NUMBA_CACHE_DIR"]) / "mod" / "f.nbi").parent.mkdir()
+            (Path(env["NUMBA_CACHE_DIR"]) / "mod" / "f.nbi").write_text("compiled")
         return {"steps": 10, "seconds": 3.0 if len(calls) == 1 else 0.5, "total": 4.0}
 
     monkeypatch.setattr(bench, "_child", fake_child)
@@ -47,6 +51,9 @@ def test_compile_is_measured_once_for_all_rows(monkeypatch):
     # one cold and one warm process, each running every measured configuration, same cache
     assert [c[0] for c in calls[:2]] == [tuple(names)] * 2
     assert calls[0][2] == calls[1][2] is not None
+    assert calls[0][2] != str(tmp_path / "user")
+    # what the cold process compiled joined this process's cache: the rows load it
+    assert (tmp_path / "user" / "mod" / "f.nbi").read_text() == "compiled"
     compiled = [r for r in rows if r["path"] == "compiled"]
     assert all((r["compile_s"], r["load_s"]) == (3.0, 0.5) for r in compiled)
     assert all(ROW_FIELDS <= set(r) for r in compiled)
