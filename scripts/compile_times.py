@@ -98,9 +98,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--top", type=int, default=25)
     ap.add_argument("--json", help="also write the per-function times to this file")
     args = ap.parse_args(argv)
-    if not os.environ.get("NUMBA_CACHE_DIR"):
-        os.environ["NUMBA_CACHE_DIR"] = tempfile.mkdtemp(prefix="tamerbench-compile-")
-    res = profile(Path(args.study))
+    if os.environ.get("NUMBA_CACHE_DIR"):
+        res = profile(Path(args.study))
+    else:  # an empty cache of its own, removed afterwards
+        with tempfile.TemporaryDirectory(prefix="tamerbench-compile-") as cache:
+            os.environ["NUMBA_CACHE_DIR"] = cache
+            res = profile(Path(args.study))
     print(report(res, args.top))
     if args.json:
         rows = [{"function": fn, "signature": sig, "exclusive_s": res["excl"][(fn, sig)],
