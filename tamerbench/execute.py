@@ -287,53 +287,226 @@ def _remote_batch() -> Any:
 
 
 def _split(address: str) -> tuple[str, int] | None:
-    body = address.removeprefix("ray://")
-    host, sep, port = body.rpartition(":")
+    host, sep, port = address.rpartition(":")
     return (host.strip("[]"), int(port)) if sep and port.isdigit() and host else None
 
 
-H2_PREFACE = b"PRI * HTTP/2.0\r\n\r\nSM\r\n\r\n" + bytes([0, 0, 0, 4, 0, 0, 0, 0, 0])
+HEAD_HINT = "give the address printed by `ray start --head` (see docs/cluster.md)"
+GCS_CALL = "/ray.rpc.NodeInfoGcsService/GetClusterId"
+H2_PREFACE = b"PRI * HTTP/2.0\r\n\r\nSM\r\n\r\n"
+H2_MAX_FRAME = 16384  # SETTINGS_MAX_FRAME_SIZE we announce (the default): larger is an error
+H2_DATA, H2_HEADERS, H2_RST_STREAM, H2_SETTINGS, H2_PING, H2_GOAWAY, H2_WINDOW_UPDATE = \
+    0, 1, 3, 4, 6, 7, 8
+H2_END_STREAM, H2_ACK, H2_END_HEADERS, H2_PADDED = 0x1, 0x1, 0x4, 0x8
+
+
+class _NotHead(Exception):
+    """What answered at the address, when it is not a Ray GCS (one phrase)."""
+
+
+def _frame(kind: int, flags: int, stream: int, payload: bytes = b"") -> bytes:
+    return len(payload).to_bytes(3, "big") + bytes([kind, flags]) + stream.to_bytes(4, "big") \
+        + payload
+
+
+def _hpack_int(value: int, prefix: int = 7) -> bytes:
+    """An HPACK integer with a ``prefix``-bit prefix and the high bits 0 (RFC 7541 5.1)."""
+    top = (1 << prefix) - 1
+    if value < top:
+        return bytes([value])
+    out, value = bytearray([top]), value - top
+    while value >= 128:
+        out.append(value % 128 + 128)
+        value //= 128
+    return bytes(out) + bytes([value])
+
+
+def _hpack(headers: Sequence[tuple[str, str]]) -> bytes:
+    """A header block of literals without indexing, new names, no Huffman (RFC 7541 6.2.2)."""
+    block = bytearray()
+    for name, value in headers:
+        raw_name, raw_value = name.encode(), value.encode()
+        block += b"\0" + _hpack_int(len(raw_name)) + raw_name
+        block += _hpack_int(len(raw_value)) + raw_value
+    return bytes(block)
+
+
+class _H2:
+    """The client side of one HTTP/2 connection, every wait bounded by ``deadline``."""
+
+    def __init__(self, sock: socket.socket, timeout: float, deadline: float) -> None:
+        self.sock, self.timeout, self.deadline, self.seen = sock, timeout, deadline, b""
+
+    def recv(self, n: int) -> bytes:
+        """Exactly ``n`` bytes, or fewer if the peer closes or the deadline passes."""
+        data = b""
+        while len(data) < n and time.monotonic() < self.deadline:
+            # short waits: Ctrl-C is handled between them even where recv is not interrupted
+            self.sock.settimeout(max(0.01, min(0.2, self.deadline - time.monotonic())))
+            try:
+                chunk = self.sock.recv(n - len(data))
+            except TimeoutError:
+                continue
+            except OSError:
+                break
+            if not chunk:
+                break
+            data += chunk
+            if len(self.seen) < 16:
+                self.seen += chunk[:16 - len(self.seen)]
+        return data
+
+    def frame(self, first: bool = False) -> tuple[int, int, int, bytes] | None:
+        """The next frame ``(type, flags, stream, payload)``; None if closed or late.
+
+        The ``first`` frame of the server must be its SETTINGS, else :class:`_NotHead`.
+        """
+        head = self.recv(9)
+        if first and (len(head) < 9 or head[3] != H2_SETTINGS or head[4] & H2_ACK
+                      or head[5:9] != b"\0\0\0\0"):
+            if self.seen:  # a little more of what it said, for the message
+                self.deadline = min(self.deadline, time.monotonic() + 0.2)
+                self.recv(16 - len(self.seen))
+            raise _NotHead("it accepts TCP connections but gave no answer to an HTTP/2 "
+                           "connection preface" if not self.seen else "it does not speak "
+                           f"HTTP/2: it answered {self.seen!r} to an HTTP/2 connection preface")
+        if len(head) < 9:
+            return None
+        length = int.from_bytes(head[:3], "big")
+        if length > H2_MAX_FRAME:
+            raise _NotHead(f"it sent a frame of {length} bytes, more than HTTP/2 allows here")
+        payload = self.recv(length)
+        if len(payload) < length:
+            return None
+        return head[3], head[4], int.from_bytes(head[5:9], "big") & 0x7FFFFFFF, payload
+
+
+def _handshake(h2: _H2) -> None:
+    """Send the HTTP/2 preface; the server's first frame must be SETTINGS, which is acked."""
+    h2.sock.sendall(H2_PREFACE + _frame(H2_SETTINGS, 0, 0))
+    if h2.frame(first=True) is None:
+        raise _NotHead("it speaks HTTP/2 but did not finish its SETTINGS frame")
+    h2.sock.sendall(_frame(H2_SETTINGS, H2_ACK, 0))
+
+
+def _unary(h2: _H2, authority: str, path: str, request: bytes,
+           metadata: Sequence[tuple[str, str]]) -> bytes:
+    """One unary gRPC call on stream 1 of a connection past its handshake: the reply message.
+
+    Answers SETTINGS and PING, returns flow-control credit, and stops at the first whole
+    message; raises :class:`_NotHead` if the call ends any other way.
+    """
+    call = path.rsplit("/", 1)[-1]
+    headers = [(":method", "POST"), (":scheme", "http"), (":path", path),
+               (":authority", authority), ("content-type", "application/grpc"),
+               ("te", "trailers"), *metadata]
+    h2.sock.sendall(_frame(H2_HEADERS, H2_END_HEADERS, 1, _hpack(headers))
+                    + _frame(H2_DATA, H2_END_STREAM, 1,
+                             b"\0" + len(request).to_bytes(4, "big") + request))
+    body = b""
+    while True:
+        got = h2.frame()
+        if got is None:
+            raise _NotHead(f"it speaks HTTP/2 but sent no reply to {call}" + (
+                " and closed the connection" if time.monotonic() < h2.deadline else
+                f" within {h2.timeout:g} s"))
+        kind, flags, stream, payload = got
+        if kind == H2_SETTINGS and not flags & H2_ACK:
+            h2.sock.sendall(_frame(H2_SETTINGS, H2_ACK, 0))
+        elif kind == H2_PING and not flags & H2_ACK:
+            h2.sock.sendall(_frame(H2_PING, H2_ACK, 0, payload))
+        elif kind == H2_GOAWAY:
+            code = int.from_bytes(payload[4:8], "big") if len(payload) >= 8 else -1
+            raise _NotHead(f"it speaks HTTP/2 but closed the connection (GOAWAY, error code "
+                           f"{code}) instead of answering {call}")
+        elif stream != 1:
+            continue  # WINDOW_UPDATE, PRIORITY, frames of other streams
+        elif kind == H2_RST_STREAM:
+            code = int.from_bytes(payload[:4], "big") if len(payload) >= 4 else -1
+            raise _NotHead(f"it speaks HTTP/2 but reset the call {call} (error code {code})")
+        elif kind == H2_DATA:
+            if flags & H2_PADDED and payload:
+                payload = payload[1:len(payload) - payload[0]]
+            body += payload
+            if len(payload) > 0:  # give back the credit, so a long reply is never stalled
+                credit = len(payload).to_bytes(4, "big")
+                h2.sock.sendall(_frame(H2_WINDOW_UPDATE, 0, 0, credit)
+                                + _frame(H2_WINDOW_UPDATE, 0, 1, credit))
+            size = int.from_bytes(body[1:5], "big") if len(body) >= 5 else 0
+            if flags & H2_END_STREAM or body[:1] not in (b"", b"\0") or size > H2_MAX_FRAME \
+                    or len(body) >= max(5, 5 + size):
+                return body  # a whole message, or what cannot become one
+        elif kind == H2_HEADERS and flags & H2_END_STREAM:
+            if body:
+                return body
+            raise _NotHead(f"it speaks gRPC but answered {call} with an error status and no "
+                           "reply (not a Ray GCS, or a different Ray version)")
+
+
+def _gcs_reply(body: bytes, reply_type: Any) -> Any:
+    """The gRPC message in ``body`` parsed as ``reply_type``; raises :class:`_NotHead`."""
+    from google.protobuf.message import DecodeError
+
+    what = f"its reply to {GCS_CALL.rsplit('/', 1)[-1]} is not a Ray GCS's"
+    if len(body) < 5 or body[0] != 0 or len(body) != 5 + int.from_bytes(body[1:5], "big"):
+        raise _NotHead(f"{what} (not a gRPC message: {body[:16]!r})")
+    reply = reply_type()
+    try:
+        reply.ParseFromString(body[5:])
+    except DecodeError:
+        raise _NotHead(f"{what} (not a {reply_type.__name__})") from None
+    if not reply.cluster_id:
+        raise _NotHead(f"{what} (no cluster id)")
+    return reply
 
 
 def check_head(address: str, timeout: float = HEAD_TIMEOUT) -> None:
-    """Raise :class:`UserError` within about ``timeout`` s unless a Ray head may answer.
+    """Raise :class:`UserError` within about ``timeout`` s unless a Ray head answers there.
 
-    ``HOST:PORT`` (and ``ray://HOST:PORT``) must accept a TCP connection and answer an
-    HTTP/2 connection preface with a SETTINGS frame, as the head's gRPC server does; a
-    plain TCP server, a web server or a closed port is refused. ``auto`` is left to Ray.
+    ``HOST:PORT`` must accept a TCP connection, complete an HTTP/2 handshake, and answer
+    one gRPC call of Ray's GCS, ``NodeInfoGcsService/GetClusterId``, with a reply holding
+    a cluster id (sent with Ray's authentication token, if Ray has one). A closed port, a
+    plain TCP server, a web server and any other gRPC server are refused, with what
+    answered. The network waits add up to at most ``timeout``; Ray's generated modules are
+    imported (about 1 s) only once the handshake has succeeded. ``auto`` is left to Ray;
+    ``ray://`` (Ray Client) is refused, as the executor connects to the GCS as a driver.
     Every wait is short, so Ctrl-C interrupts it.
     """
+    if address.startswith("ray://"):
+        raise UserError(f"--address {address!r}: Ray Client (ray://) addresses are not "
+                        "supported; give the head's GCS address HOST:PORT printed by "
+                        "`ray start --head` (see docs/cluster.md)")
     where = _split(address)
     if where is None:
         if address != "auto":
             raise UserError(f"--address {address!r}: expected HOST:PORT (the head's GCS "
-                            "address printed by `ray start --head`), ray://HOST:PORT or auto")
+                            "address printed by `ray start --head`) or auto")
         return
-    hint = "give the address printed by `ray start --head` (see docs/cluster.md)"
     deadline = time.monotonic() + timeout
     try:
         sock = socket.create_connection(where, timeout=timeout)
     except OSError as exc:
-        raise UserError(f"cannot reach a Ray head at {address}: {exc}; {hint}") from None
-    with sock:
-        header = b""
-        try:
-            sock.sendall(H2_PREFACE)
-            while len(header) < 9 and time.monotonic() < deadline:
-                sock.settimeout(max(0.01, min(0.2, deadline - time.monotonic())))
-                try:
-                    chunk = sock.recv(9 - len(header))
-                except TimeoutError:
-                    continue
-                if not chunk:
-                    break
-                header += chunk
-        except OSError:
-            pass
-    if len(header) < 9 or header[3] != 4 or header[5:9] != b"\0\0\0\0":
-        what = "no answer" if not header else f"answered {header[:9]!r}"
-        raise UserError(f"{address} accepts connections but is not a Ray head ({what} to a "
-                        f"gRPC handshake within {timeout:g} s); {hint}")
+        raise UserError(f"cannot reach a Ray head at {address}: {exc}; {HEAD_HINT}") from None
+    try:
+        with sock:
+            h2 = _H2(sock, timeout, deadline)
+            _handshake(h2)
+            started = time.monotonic()
+            from ray._raylet import AuthenticationTokenLoader
+            from ray.core.generated import gcs_service_pb2 as gcs
+
+            token = AuthenticationTokenLoader.instance()
+            metadata = list(token.get_token_for_http_header().items()) \
+                if token.has_token() else []
+            h2.deadline += time.monotonic() - started  # the import is not a network wait
+            body = _unary(h2, address, GCS_CALL, gcs.GetClusterIdRequest().SerializeToString(),
+                          metadata)
+            _gcs_reply(body, gcs.GetClusterIdReply)
+    except _NotHead as exc:
+        raise UserError(f"{address} is not a Ray head: {exc}; {HEAD_HINT}") from None
+    except OSError as exc:
+        raise UserError(f"{address} is not a Ray head: the connection failed ({exc}); "
+                        f"{HEAD_HINT}") from None
 
 
 def _fsize_limit() -> int | None:

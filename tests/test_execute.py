@@ -5,11 +5,13 @@ from __future__ import annotations
 import contextlib
 import io
 import os
+import re
 import shutil
 import signal
 import subprocess
 import sys
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import pandas as pd
@@ -74,9 +76,12 @@ def counted(tmp_path: Path, **kwargs) -> fake_run.Counted:
 
 
 def driver(*args: str, fn: str = "fake", log: Path | str = "-", prefix: tuple = (),
-           **kwargs) -> subprocess.Popen:
-    """``tamerbench ARGS`` in a new process with the fake run function ``fn``."""
+           ready: bool = False, **kwargs) -> subprocess.Popen:
+    """``tamerbench ARGS`` in a new process with the fake run function ``fn`` (``ready``:
+    it prints ``ready`` on stdout once imported)."""
     env = {k: v for k, v in os.environ.items() if k != "RAY_ADDRESS"}
+    if ready:
+        env["CLI_DRIVER_READY"] = "1"
     return subprocess.Popen([*prefix, sys.executable, str(DATA / "cli_driver.py"), fn, str(log),
                              *args], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True, **kwargs)
@@ -429,6 +434,10 @@ def test_a_two_node_cluster_gives_the_serial_results(tmp_path, monkeypatch, by_v
         address = cluster.address
         root = run_study(load_study(path), tmp_path / "out", address=address,
                          run_fn=RecordNode(markers), progress=False)
+        execute.check_head(address)  # the GCS answers GetClusterId; another Ray gRPC server
+        raylet = f"{address.rpartition(':')[0]}:{cluster.head_node.node_manager_port}"
+        with pytest.raises(UserError, match="speaks gRPC but answered GetClusterId with an"):
+            execute.check_head(raylet)  # (the head's raylet) does not
     finally:
         cluster.shutdown()
     nodes = {p.read_text() for p in markers.iterdir()}
@@ -528,39 +537,152 @@ def test_a_killed_driver_leaves_no_ray_processes_and_resume_completes(tmp_path):
     assert results.load_manifest(out / "tiny")["sessions"][0]["status"] == "died"
 
 
-@pytest.mark.parametrize("reply", [b"", b"HTTP/1.1 400 Bad Request\r\n\r\n"])
-def test_an_address_that_is_not_a_ray_head_exits_2_at_once(tmp_path, reply):
-    """A plain TCP server (silent, or answering like a web server) is refused within 10 s."""
+def _h2_frame(kind: int, flags: int, stream: int, payload: bytes = b"") -> bytes:
+    return (len(payload).to_bytes(3, "big") + bytes([kind, flags]) + stream.to_bytes(4, "big")
+            + payload)
+
+
+H2_SETTINGS = _h2_frame(4, 0, 0)
+PING = _h2_frame(6, 0, 0, b"12345678")
+
+
+def _grpc_reply(message: bytes, padded: bool = False) -> bytes:
+    """Response headers (any block: the client does not decode it) and one DATA frame."""
+    body = b"\0" + len(message).to_bytes(4, "big") + message
+    data = _h2_frame(0, 0x8, 1, b"\x03" + body + b"\0\0\0") if padded else _h2_frame(0, 0, 1, body)
+    return _h2_frame(1, 0x4, 1, b"\x88") + data
+
+
+SERVERS = {  # what the fake server sends: on connecting, then once it has the call's path
+    "silent TCP": (b"", None),
+    "HTTP/1": (b"HTTP/1.1 400 Bad Request\r\n\r\n", None),
+    "HTTP/2, no reply": (H2_SETTINGS, PING),
+    "gRPC error, trailers only": (H2_SETTINGS, _h2_frame(1, 0x5, 1, b"\x88garbled-hpack")),
+    "gRPC reset": (H2_SETTINGS, _h2_frame(3, 0, 1, (7).to_bytes(4, "big"))),
+    "DATA of garbage": (H2_SETTINGS, PING + _h2_frame(1, 0x4, 1, b"\x88")
+                        + _h2_frame(0, 0, 1, b"garbage, not a gRPC message")),
+    "gRPC message of garbage": (H2_SETTINGS, _grpc_reply(b"\xff\xff\xff\xff\xff\xff")),
+    "reply without a cluster id": (H2_SETTINGS, _grpc_reply(b"")),
+}
+
+
+@contextlib.contextmanager
+def fake_server(greeting: bytes, reply: bytes | None) -> Iterator[tuple[str, list[bytes]]]:
+    """A local server sending ``greeting`` on connecting and ``reply`` once it reads a gRPC
+    path; yields its address and the bytes each connection received."""
     import socket
     import threading
 
     server = socket.create_server(("127.0.0.1", 0))
-    held, stop = [], threading.Event()
+    received: list[bytes] = []
+    stop = threading.Event()
 
-    def serve():
-        server.settimeout(0.2)
+    def serve(conn: socket.socket) -> None:
+        data = b""
+        with conn:
+            conn.sendall(greeting)
+            conn.settimeout(0.1)
+            sent = reply is None
+            while not stop.is_set():
+                try:
+                    chunk = conn.recv(65536)
+                    if not chunk:
+                        break
+                    data += chunk
+                    if not sent and b"GetClusterId" in data:
+                        conn.sendall(reply)
+                        sent = True
+                except TimeoutError:
+                    continue
+                except OSError:  # the client reset the connection
+                    break
+        received.append(data)
+
+    def accept() -> None:
+        server.settimeout(0.1)
         while not stop.is_set():
-            try:
+            with contextlib.suppress(OSError):
                 conn, _ = server.accept()
-            except OSError:
-                continue
-            if reply:
-                conn.sendall(reply)
-            held.append(conn)
+                threading.Thread(target=serve, args=(conn,), daemon=True).start()
 
-    thread = threading.Thread(target=serve, daemon=True)
+    thread = threading.Thread(target=accept, daemon=True)
     thread.start()
     try:
-        address = f"127.0.0.1:{server.getsockname()[1]}"
-        proc = driver("run", str(study_file(tmp_path)), "--out", str(tmp_path / "out"),
-                      "--address", address)
-        code, err = finish(proc, timeout=10)
+        yield f"127.0.0.1:{server.getsockname()[1]}", received
     finally:
         stop.set()
         thread.join()
-        for conn in held:
-            conn.close()
         server.close()
+
+
+@pytest.mark.parametrize("kind", ["silent TCP", "HTTP/1", "HTTP/2, no reply",
+                                  "DATA of garbage"])
+def test_an_address_that_is_not_a_ray_head_exits_2_at_once(tmp_path, kind):
+    """A plain TCP server, a web server, an HTTP/2 server that does not answer the call, a
+    gRPC-like server answering garbage: `run --address` exits 2 within 10 s of starting
+    (once its modules are imported: that alone takes longer on a loaded machine) with one
+    line naming the address, and nothing is written."""
+    with fake_server(*SERVERS[kind]) as (address, _):
+        proc = driver("run", str(study_file(tmp_path)), "--out", str(tmp_path / "out"),
+                      "--address", address, ready=True)
+        try:
+            assert proc.stdout is not None and proc.stdout.readline() == "ready\n"
+        finally:
+            code, err = finish(proc, timeout=10)
     assert code == 2, err
     assert len(err.strip().splitlines()) == 1 and "not a Ray head" in err and address in err
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize(("kind", "says"), [
+    ("silent TCP", "no answer to an HTTP/2 connection preface"),
+    ("HTTP/1", "does not speak HTTP/2: it answered b'HTTP/1.1 400 Bad' to an HTTP/2"),
+    ("HTTP/2, no reply", "sent no reply to GetClusterId within 0.5 s"),
+    ("gRPC error, trailers only", "answered GetClusterId with an error status"),
+    ("gRPC reset", "reset the call GetClusterId (error code 7)"),
+    ("DATA of garbage", "not a gRPC message: b'garbage, not a g'"),
+    ("gRPC message of garbage", "(not a GetClusterIdReply)"),
+    ("reply without a cluster id", "(no cluster id)"),
+])
+def test_check_head_says_what_answered(kind, says):
+    with fake_server(*SERVERS[kind]) as (address, _):
+        with pytest.raises(UserError, match=f"^{re.escape(address)} is not a Ray head: ") as caught:
+            execute.check_head(address, timeout=0.5)  # a silent server: bounded by the timeout
+    assert says in str(caught.value)
+
+
+def test_check_head_accepts_a_gcs_reply_and_speaks_http2_by_the_rules():
+    """A server answering like Ray's GCS (after a PING, in a padded DATA frame) passes; the
+    client acked both SETTINGS and the PING and sent the call as HPACK literals."""
+    from ray.core.generated import gcs_service_pb2 as gcs
+
+    message = gcs.GetClusterIdReply(cluster_id=b"c" * 28).SerializeToString()
+    with fake_server(H2_SETTINGS, PING + H2_SETTINGS + _grpc_reply(message, padded=True)) as \
+            (address, received):
+        execute.check_head(address, timeout=2)
+    wait_for(lambda: received, timeout=5)
+    sent = received[0]
+    assert sent.startswith(execute.H2_PREFACE + _h2_frame(4, 0, 0))
+    assert sent.count(_h2_frame(4, 1, 0)) == 2 and _h2_frame(6, 1, 0, b"12345678") in sent
+    for name, value in [(b":path", b"/ray.rpc.NodeInfoGcsService/GetClusterId"),
+                        (b":method", b"POST"), (b"content-type", b"application/grpc"),
+                        (b"te", b"trailers")]:
+        assert b"\0" + bytes([len(name)]) + name + bytes([len(value)]) + value in sent
+    assert _h2_frame(0, 1, 1, b"\0\0\0\0\0") in sent  # the empty request, ending the stream
+
+
+@pytest.mark.parametrize(("address", "says"), [
+    ("ray://127.0.0.1:10001", "Ray Client (ray://) addresses are not supported"),
+    ("localhost", "expected HOST:PORT"),
+    ("127.0.0.1:http", "expected HOST:PORT"),
+])
+def test_addresses_of_the_wrong_form_are_refused_before_connecting(address, says):
+    with pytest.raises(UserError, match=re.escape(says)):
+        execute.check_head(address)
+
+
+def test_hpack_integers_follow_rfc_7541():
+    """The examples of RFC 7541 C.1 (with a 5-bit prefix) and the 7-bit string lengths."""
+    assert execute._hpack_int(10, 5) == bytes([10])
+    assert execute._hpack_int(1337, 5) == bytes([31, 154, 10])
+    assert execute._hpack_int(126) == bytes([126]) and execute._hpack_int(127) == bytes([127, 0])

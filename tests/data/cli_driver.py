@@ -1,9 +1,11 @@
 """``tamerbench ARGS`` with a fake run function, for tests that need a real process.
 
 Usage: python cli_driver.py RUN_FN LOG ARGS...  (RUN_FN: fake, counted, spin, slow, real;
-LOG: the call log of ``counted``). Exits with the command's exit code.
+LOG: the call log of ``counted``). Exits with the command's exit code. With
+``CLI_DRIVER_READY`` set, prints ``ready`` on stdout once everything is imported.
 """
 
+import os
 import sys
 from pathlib import Path
 
@@ -23,4 +25,6 @@ if name != "real":
         import ray.cloudpickle
 
         ray.cloudpickle.register_pickle_by_value(fake_run)
+if os.environ.get("CLI_DRIVER_READY"):
+    print("ready", flush=True)
 sys.exit(cli.main(args))
