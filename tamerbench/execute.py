@@ -440,7 +440,8 @@ def _unary(h2: _H2, authority: str, path: str, request: bytes,
             if body:
                 return body
             raise _NotHead(f"it speaks gRPC but answered {call} with an error status and no "
-                           "reply (not a Ray GCS, or a different Ray version)")
+                           "reply (not a Ray GCS, another Ray version, or a GCS that wants "
+                           "another authentication token)")
 
 
 def _gcs_reply(body: bytes, reply_type: Any) -> Any:
@@ -460,6 +461,19 @@ def _gcs_reply(body: bytes, reply_type: Any) -> Any:
     return reply
 
 
+def _find_auto() -> str | None:
+    """The GCS address Ray's ``auto`` picks on this machine (None: left to Ray)."""
+    try:
+        from ray._private.services import canonicalize_bootstrap_address
+    except ImportError:  # a Ray without this helper: ray.init resolves "auto" itself
+        return None
+    try:
+        return canonicalize_bootstrap_address("auto")
+    except Exception as exc:  # noqa: BLE001 - Ray's reason, in one line
+        reason = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+        raise UserError(f"--address auto: {reason}") from None
+
+
 def check_head(address: str, timeout: float = HEAD_TIMEOUT) -> None:
     """Raise :class:`UserError` within about ``timeout`` s unless a Ray head answers there.
 
@@ -468,20 +482,28 @@ def check_head(address: str, timeout: float = HEAD_TIMEOUT) -> None:
     a cluster id (sent with Ray's authentication token, if Ray has one). A closed port, a
     plain TCP server, a web server and any other gRPC server are refused, with what
     answered. The network waits add up to at most ``timeout``; Ray's generated modules are
-    imported (about 1 s) only once the handshake has succeeded. ``auto`` is left to Ray;
-    ``ray://`` (Ray Client) is refused, as the executor connects to the GCS as a driver.
+    imported (about 1 s) only once the handshake has succeeded. ``auto`` is resolved as
+    Ray resolves it (the last ``ray start`` on this machine, else a running GCS found
+    here) and that address is checked; ``ray://`` (Ray Client) is refused, as the executor
+    connects to the GCS as a driver (Ray Client needs ``ray[client]``, not installed).
     Every wait is short, so Ctrl-C interrupts it.
     """
     if address.startswith("ray://"):
         raise UserError(f"--address {address!r}: Ray Client (ray://) addresses are not "
                         "supported; give the head's GCS address HOST:PORT printed by "
                         "`ray start --head` (see docs/cluster.md)")
+    if address == "auto":
+        found = _find_auto()
+        if found is not None:
+            try:
+                check_head(found, timeout)
+            except UserError as exc:
+                raise UserError(f"--address auto found {exc}") from None
+        return
     where = _split(address)
     if where is None:
-        if address != "auto":
-            raise UserError(f"--address {address!r}: expected HOST:PORT (the head's GCS "
-                            "address printed by `ray start --head`) or auto")
-        return
+        raise UserError(f"--address {address!r}: expected HOST:PORT (the head's GCS address "
+                        "printed by `ray start --head`) or auto")
     deadline = time.monotonic() + timeout
     try:
         sock = socket.create_connection(where, timeout=timeout)

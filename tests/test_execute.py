@@ -686,3 +686,21 @@ def test_hpack_integers_follow_rfc_7541():
     assert execute._hpack_int(10, 5) == bytes([10])
     assert execute._hpack_int(1337, 5) == bytes([31, 154, 10])
     assert execute._hpack_int(126) == bytes([126]) and execute._hpack_int(127) == bytes([127, 0])
+
+
+def test_auto_is_resolved_as_ray_resolves_it_and_then_checked(monkeypatch):
+    from ray._private import services
+
+    with fake_server(*SERVERS["HTTP/1"]) as (address, _):
+        monkeypatch.setattr(services, "canonicalize_bootstrap_address", lambda _: address)
+        with pytest.raises(UserError, match=f"^--address auto found {re.escape(address)} is "
+                                            "not a Ray head: it does not speak HTTP/2"):
+            execute.check_head("auto")
+
+    def none_here(_):
+        raise ConnectionError("Could not find any running Ray instance.\nmore")
+
+    monkeypatch.setattr(services, "canonicalize_bootstrap_address", none_here)
+    with pytest.raises(UserError, match=r"^--address auto: Could not find any running Ray "
+                                        r"instance\.$"):
+        execute.check_head("auto")
