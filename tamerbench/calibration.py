@@ -277,9 +277,21 @@ def calibrate(out: Path, replicates: int = 8, human_dir: Path = HUMAN_DIR) -> di
                                           for e, p, m in v["rows"]]}
                         for k, v in fits.items()}}
     out.mkdir(parents=True, exist_ok=True)
-    write_text(out / "calibration.json", json.dumps(summary, indent=1, sort_keys=True))
+    write_text(out / "calibration.json", json.dumps(_json_finite(summary), indent=1,
+                                                    sort_keys=True, allow_nan=False))
     write_text(out / "report.md", render(summary))
     return summary
+
+
+def _json_finite(value: Any) -> Any:
+    """``value`` with every non-finite float (an infeasible row's error) as None: valid JSON."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _json_finite(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_json_finite(v) for v in value]
+    return value
 
 
 def human_targets_from(name: str, replicates: int, directory: Path) -> dict[str, Any]:

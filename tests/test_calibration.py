@@ -51,3 +51,17 @@ def test_expert_cart_pole_preset_meets_what_it_was_chosen_for():
     assert got["session_seconds"][0] >= 0.5 * cap, got["session_seconds"]
     assert got["score"][0] >= 280, got["score"]
     assert C.press_rate(got) <= C.MAX_PRESS_RATE
+
+
+def test_calibration_json_is_strict_json_with_infeasible_errors_as_null():
+    import json
+    import math
+
+    ranked = C.rank([({"attend": 1.0}, {"presses": [10.0], "session_seconds": [1.0]}),
+                     ({"attend": 0.5}, {"presses": [1.0], "session_seconds": [1.0]})], [],
+                    max_press_rate=5.0)
+    assert [e for e, _, _ in ranked] == [0.0, math.inf]
+    summary = {"rows": [{"error": e, "point": p} for e, p, _ in ranked]}
+    text = json.dumps(C._json_finite(summary), allow_nan=False)
+    assert json.loads(text) == {"rows": [{"error": 0.0, "point": {"attend": 0.5}},
+                                         {"error": None, "point": {"attend": 1.0}}]}
