@@ -6,10 +6,15 @@ LOG: the call log of ``counted``). Exits with the command's exit code. With
 """
 
 import os
+import signal
 import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).parent))
+
+# A test runner started as a background job (`cmd &` in a script) hands its children
+# SIGINT ignored, and Python keeps it so; the tests' Ctrl-C must reach this driver.
+signal.signal(signal.SIGINT, signal.default_int_handler)
 
 import fake_run  # noqa: E402
 
