@@ -486,7 +486,8 @@ def check_head(address: str, timeout: float = HEAD_TIMEOUT) -> None:
     Ray resolves it (the last ``ray start`` on this machine, else a running GCS found
     here) and that address is checked; ``ray://`` (Ray Client) is refused, as the executor
     connects to the GCS as a driver (Ray Client needs ``ray[client]``, not installed).
-    Every wait is short, so Ctrl-C interrupts it.
+    Reads wait at most 0.2 s at a time and the connection attempt is interruptible, so
+    Ctrl-C works throughout.
     """
     if address.startswith("ray://"):
         raise UserError(f"--address {address!r}: Ray Client (ray://) addresses are not "
