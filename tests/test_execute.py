@@ -569,7 +569,8 @@ SERVERS = {  # what the fake server sends: on connecting, then once it has the c
 @contextlib.contextmanager
 def fake_server(greeting: bytes, reply: bytes | None) -> Iterator[tuple[str, list[bytes]]]:
     """A local server sending ``greeting`` on connecting and ``reply`` once it reads a gRPC
-    path; yields its address and the bytes each connection received."""
+    path; yields its address and the bytes each closed connection received (a connection
+    still open holds ``b""`` there)."""
     import socket
     import threading
 
@@ -578,7 +579,8 @@ def fake_server(greeting: bytes, reply: bytes | None) -> Iterator[tuple[str, lis
     stop = threading.Event()
 
     def serve(conn: socket.socket) -> None:
-        data = b""
+        data, slot = b"", len(received)
+        received.append(b"")
         with conn:
             conn.sendall(greeting)
             conn.settimeout(0.1)
@@ -596,7 +598,7 @@ def fake_server(greeting: bytes, reply: bytes | None) -> Iterator[tuple[str, lis
                     continue
                 except OSError:  # the client reset the connection
                     break
-        received.append(data)
+        received[slot] = data
 
     def accept() -> None:
         server.settimeout(0.1)
@@ -660,7 +662,7 @@ def test_check_head_accepts_a_gcs_reply_and_speaks_http2_by_the_rules():
     with fake_server(H2_SETTINGS, PING + H2_SETTINGS + _grpc_reply(message, padded=True)) as \
             (address, received):
         execute.check_head(address, timeout=2)
-    wait_for(lambda: received, timeout=5)
+        wait_for(lambda: received and received[0], timeout=30)  # read to the client's close
     sent = received[0]
     assert sent.startswith(execute.H2_PREFACE + _h2_frame(4, 0, 0))
     assert sent.count(_h2_frame(4, 1, 0)) == 2 and _h2_frame(6, 1, 0, b"12345678") in sent
@@ -704,3 +706,27 @@ def test_auto_is_resolved_as_ray_resolves_it_and_then_checked(monkeypatch):
     with pytest.raises(UserError, match=r"^--address auto: Could not find any running Ray "
                                         r"instance\.$"):
         execute.check_head("auto")
+
+
+@pytest.mark.parametrize("kind", ["silent TCP", "HTTP/2, no reply"])
+def test_ctrl_c_interrupts_the_address_check(kind):
+    """With a long timeout, SIGINT stops the check at once (before the timeout passes)."""
+    code = ("import signal, sys\n"
+            "signal.signal(signal.SIGINT, signal.default_int_handler)\n"
+            "from tamerbench.execute import check_head\n"
+            "print('go', flush=True)\n"
+            "try:\n"
+            "    check_head(sys.argv[1], timeout=600)\n"
+            "except KeyboardInterrupt:\n"
+            "    sys.exit(130)\n")
+    with fake_server(*SERVERS[kind]) as (address, received):
+        proc = subprocess.Popen([sys.executable, "-c", code, address], stdout=subprocess.PIPE,
+                                stderr=subprocess.PIPE, text=True)
+        try:
+            assert proc.stdout is not None and proc.stdout.readline() == "go\n"
+            wait_for(lambda: received or proc.poll() is not None, timeout=120)  # it connected
+            time.sleep(0.5)
+            proc.send_signal(signal.SIGINT)
+        finally:
+            code, err = finish(proc, timeout=60)
+    assert code == 130, err
