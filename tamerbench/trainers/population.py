@@ -35,7 +35,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from scipy import special, stats
 
 from tamerbench.ranges import Range
 from tamerbench.spec import PRESETS as PRESET_NAMES
@@ -97,6 +96,8 @@ class Dist:
 
 @functools.lru_cache(maxsize=256)
 def _frozen(d: Dist) -> Any:
+    from scipy import stats  # here, not at import: scipy.stats costs seconds at validate
+
     a = dict(d.args)
     if d.kind == "uniform":
         return stats.uniform(a["lo"], a["hi"] - a["lo"])
@@ -268,6 +269,8 @@ def _value(d: Dist, u: float) -> Any:
     if d.kind == "categorical":
         i = int(np.searchsorted(np.cumsum(d.weights), u, side="right"))
         return d.values[min(i, len(d.values) - 1)]
+    from scipy import special  # here, not at import: scipy costs seconds at validate
+
     a = dict(d.args)
     lo, hi = a["lo"], a["hi"]
     if d.kind == "uniform":
