@@ -25,7 +25,7 @@ import pandas as pd
 
 from tamerbench.atomic import atomic_write
 from tamerbench.errors import UserError
-from tamerbench.report import claims, families, figures, findings, intervals, stats
+from tamerbench.report import claims, families, figures, findings, intervals, population, stats
 
 DESCRIPTORS = ("mode", "variant", "beta", "cs", "trainer", "train_start", "train_episodes")
 BAND_LABELS = {"ci": "95% CI", "se": "±1 SE"}
@@ -563,6 +563,7 @@ def _task_sections(doc: Doc, ctx: Context) -> None:
     _sensitivity(doc, ctx, task)
     _prior_learning(doc, ctx, task)
     _diagnostics(doc, ctx)
+    population.add_population(doc, ctx)
 
 
 def _field(value: object) -> str:
