@@ -152,3 +152,27 @@ def test_report_has_the_population_section_and_figures(loaded, tmp_path):
     figs = {p.name for p in (tmp_path / "figures").glob("*.png")}
     assert "population_mountain_car_action_biasing.png" in figs
     assert "traits_mountain_car.png" in figs
+
+
+def test_too_few_trainers_fit_one_trait_at_a_time_then_none(loaded):
+    _, ctx = loaded
+    gains = pop.paired_gains(ctx.runs, ctx.episodes)
+    extra = np.random.default_rng(3).uniform(size=gains["replicate"].max() + 1)
+    gains = gains.assign(trainer_extra=extra[gains["replicate"]])
+    traits = ["trainer_attend", "trainer_mistake", "trainer_extra"]
+    five = pop.trait_regression(gains[gains["replicate"] < 5], traits)  # joint needs 6
+    assert set(five["model"]) == {"one trait at a time"} and set(five["trainers"]) == {5}
+    per_metric = five[five["metric"] == "mean_reward"]
+    assert sorted(per_metric["term"]) == sorted(["intercept", *traits])
+    assert set(pop.trait_regression(gains[gains["replicate"] < 6], traits)["model"]) == {"joint"}
+    assert pop.trait_regression(gains[gains["replicate"] < 4], traits).empty
+
+
+def test_the_pooled_row_uses_only_complete_replicates(loaded):
+    _, ctx = loaded
+    gains = pop.paired_gains(ctx.runs, ctx.episodes)
+    # replicate 0 loses one cell (an interrupted study): it leaves the pooled row only
+    drop = (gains["replicate"] == 0) & (gains["condition"] == gains["condition"].iloc[0])
+    table = pop.gain_per_minute(gains[~drop], np.random.default_rng(0))
+    pooled = table[table["level"] == "technique"].iloc[0]
+    assert pooled["n"] == len(gains[gains["replicate"] != 0])

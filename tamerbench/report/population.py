@@ -140,14 +140,17 @@ def gain_per_minute(gains: pd.DataFrame, rng: np.random.Generator,
     ``gain_<metric>`` (mean paired gain) and ``per_min_<metric>`` = mean gain / mean minutes
     (a ratio of means: reward per episode gained per minute of a trainer's time), with a
     percentile bootstrap CI (``BOOTSTRAP`` resamples of the replicates; a technique's row
-    resamples whole replicates across its conditions, so each trainer stays one unit).
+    resamples whole replicates across its conditions, so each trainer stays one unit; it
+    uses only the replicates that have every condition of the technique).
     ``level`` is "condition" or "technique" (all of a technique's conditions pooled).
     """
     if gains.empty or "train_seconds" not in gains:
         return pd.DataFrame()
     rows = []
     for (task, tech), grp in gains.groupby(["task", "technique"], sort=True):
-        units = [("technique", "all conditions", grp)] if grp["condition"].nunique() > 1 else []
+        full = grp[grp["replicate"].isin(complete_replicates(grp))]
+        units = [("technique", "all conditions", full)] \
+            if grp["condition"].nunique() > 1 and len(full) else []
         units += [("condition", c, g) for c, g in grp.groupby("condition", sort=True)]
         for level, label, g in units:
             per_rep = g.groupby("replicate")[["train_seconds", *(f"gain_{m}" for m in
@@ -202,6 +205,17 @@ def cell_tests(gains: pd.DataFrame, alpha: float = 0.05,
     return pd.concat(rows, ignore_index=True) if rows else pd.DataFrame()
 
 
+def complete_replicates(grp: pd.DataFrame) -> pd.Index:
+    """Replicates of ``grp`` (one technique's paired gains) that have every one of its cells."""
+    n_cells = grp["condition"].nunique()
+    full = grp.groupby("replicate")["condition"].nunique()
+    return full.index[full == n_cells]
+
+
+MIN_TRAINERS = 5
+"""Fewest trainers for any trait regression (one trait at a time below the joint model's need)."""
+
+
 def trait_regression(gains: pd.DataFrame, traits: Sequence[str],
                      confidence: float = 0.95) -> pd.DataFrame:
     """Per task, technique and metric: which drawn trainer traits predict the gain.
@@ -211,32 +225,38 @@ def trait_regression(gains: pd.DataFrame, traits: Sequence[str],
     mean carries the same cell mix for every trainer and the trainers are independent).
     OLS of that gain on the traits standardised over those trainers (z-scores), with HC3
     robust standard errors; a coefficient is the change in mean gain per sd of the trait.
-    Traits constant over the trainers are dropped. Needs more trainers than terms + 2,
-    else the group is left out. Columns: task, technique, metric, term, coef, low, high, p,
-    trainers, r2.
+    Traits constant over the trainers are dropped. The joint model (all traits at once,
+    ``model = "joint"``) needs at least terms + 2 trainers; with fewer (but at least
+    :data:`MIN_TRAINERS`) each trait is fitted alone (``model = "one trait at a time"``:
+    slopes that do not adjust for the other traits). Columns: task, technique, metric,
+    model, term, coef, low, high, p, trainers, r2.
     """
     rows = []
     for (task, tech), grp in gains.groupby(["task", "technique"], sort=True):
-        n_cells = grp["condition"].nunique()
-        full = grp.groupby("replicate")["condition"].nunique()
-        reps = full.index[full == n_cells]
-        sub = grp[grp["replicate"].isin(reps)]
+        sub = grp[grp["replicate"].isin(complete_replicates(grp))]
         per = sub.groupby("replicate")[[*traits, *(f"gain_{m}" for m in stats.METRICS)]].mean()
         x = per[list(traits)].astype(float)
         x = x.loc[:, x.std(ddof=0) > 0]
-        if len(per) < x.shape[1] + 3 or x.shape[1] == 0:
+        if len(per) < MIN_TRAINERS or x.shape[1] == 0:
             continue
         z = (x - x.mean()) / x.std(ddof=0)
-        design = sm.add_constant(z, has_constant="add")
+        joint = len(per) >= x.shape[1] + 3
+        designs = [("joint", list(z.columns))] if joint else \
+            [("one trait at a time", [c]) for c in z.columns]
         for metric in stats.METRICS:
-            fit = sm.OLS(per[f"gain_{metric}"].astype(float), design).fit(cov_type="HC3")
-            ci = fit.conf_int(1 - confidence)
-            for term in design.columns:
-                rows.append(dict(task=task, technique=tech, metric=metric,
-                                 term="intercept" if term == "const" else term,
-                                 coef=float(fit.params[term]), low=float(ci.loc[term, 0]),
-                                 high=float(ci.loc[term, 1]), p=float(fit.pvalues[term]),
-                                 trainers=len(per), r2=float(fit.rsquared)))
+            y = per[f"gain_{metric}"].astype(float)
+            for model, cols in designs:
+                design = sm.add_constant(z[cols], has_constant="add")
+                fit = sm.OLS(y, design).fit(cov_type="HC3")
+                ci = fit.conf_int(1 - confidence)
+                for term in design.columns:
+                    if term == "const" and not joint and cols[0] != z.columns[0]:
+                        continue  # one intercept per metric in the one-at-a-time fits
+                    rows.append(dict(task=task, technique=tech, metric=metric, model=model,
+                                     term="intercept" if term == "const" else term,
+                                     coef=float(fit.params[term]), low=float(ci.loc[term, 0]),
+                                     high=float(ci.loc[term, 1]), p=float(fit.pvalues[term]),
+                                     trainers=len(per), r2=float(fit.rsquared)))
     return pd.DataFrame(rows)
 
 
@@ -406,25 +426,32 @@ def _best(cm: pd.DataFrame) -> str:
 
 
 def _regression(doc: Any, ctx: Any, gains: pd.DataFrame, traits: list[str]) -> None:
-    reg = trait_regression(gains, traits)
-    if reg.empty:
-        doc.para("Too few complete trainers for the trait regression (it needs more trainers "
-                 f"than {len(traits) + 3 - 1} with every cell).")
-        return
     doc.heading(3, f"{ctx.prefix}Which trainer traits predict the gain")
-    n = sorted(set(reg["trainers"]))
+    reg = trait_regression(gains, traits)
+    complete = {t: len(complete_replicates(g)) for t, g in gains.groupby("technique")}
+    have = ", ".join(f"{t} {n}" for t, n in complete.items())
+    if reg.empty:
+        doc.para(f"Too few trainers with every cell for a trait regression ({have}; it needs "
+                 f"at least {MIN_TRAINERS}, and {len(traits) + 3} for the joint model of "
+                 f"{len(traits)} traits).")
+        return
+    one = (reg["model"] != "joint").any()
     doc.para("Per technique and metric: OLS of each trainer's mean paired gain (over all the "
              "technique's cells; trainers with every cell) on the drawn trainer parameters, "
              "each standardised over the trainers (coefficient = change in mean gain per sd "
-             f"of the trait), HC3 robust standard errors, 95% CIs; {', '.join(map(str, n))} "
-             "trainers. Significant traits (CI excludes 0) are listed first.")
+             f"of the trait), HC3 robust standard errors, 95% CIs. Trainers with every cell: "
+             f"{have}." + (f" Fewer than the joint model of {len(traits)} traits needs "
+                           f"({len(traits) + 3}) for some technique: there each trait is "
+                           "fitted alone, so its slope does not adjust for the other traits."
+                           if one else ""))
     sig = reg[(reg["term"] != "intercept") & ((reg["low"] > 0) | (reg["high"] < 0))]
-    doc.bullets([f"{r.technique}, {stats.METRICS[r.metric]}: {r.term} "
+    doc.bullets([f"{r.technique}, {stats.METRICS[r.metric]} ({r.model}): {r.term} "
                  f"{'raises' if r.coef > 0 else 'lowers'} the gain by {_fmt(abs(r.coef))} per sd "
                  f"(95% CI {_fmt(r.low)} to {_fmt(r.high)})" for r in sig.itertuples()]
                 or ["No trait's coefficient has a 95% CI that excludes 0."])
     shown = pd.DataFrame({
-        "technique": reg["technique"], "metric": reg["metric"], "term": reg["term"],
+        "technique": reg["technique"], "metric": reg["metric"], "model": reg["model"],
+        "term": reg["term"],
         "coefficient (95% CI)": [_ci(e, lo, hi) for e, lo, hi in
                                  zip(reg["coef"], reg["low"], reg["high"], strict=True)],
         "p": [_p(p) for p in reg["p"]], "trainers": reg["trainers"],
