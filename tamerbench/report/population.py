@@ -224,7 +224,8 @@ def trait_regression(gains: pd.DataFrame, traits: Sequence[str],
     technique's cells, using only trainers that have every cell (a balanced design, so the
     mean carries the same cell mix for every trainer and the trainers are independent).
     OLS of that gain on the traits standardised over those trainers (z-scores), with HC3
-    robust standard errors; a coefficient is the change in mean gain per sd of the trait.
+    robust standard errors and t intervals (residual df: few trainers); a coefficient is the
+    change in mean gain per sd of the trait.
     Traits constant over the trainers are dropped. The joint model (all traits at once,
     ``model = "joint"``) needs at least terms + 2 trainers; with fewer (but at least
     :data:`MIN_TRAINERS`) each trait is fitted alone (``model = "one trait at a time"``:
@@ -247,7 +248,7 @@ def trait_regression(gains: pd.DataFrame, traits: Sequence[str],
             y = per[f"gain_{metric}"].astype(float)
             for model, cols in designs:
                 design = sm.add_constant(z[cols], has_constant="add")
-                fit = sm.OLS(y, design).fit(cov_type="HC3")
+                fit = sm.OLS(y, design).fit(cov_type="HC3", use_t=True)
                 ci = fit.conf_int(1 - confidence)
                 for term in design.columns:
                     if term == "const" and not joint and cols[0] != z.columns[0]:
@@ -256,7 +257,9 @@ def trait_regression(gains: pd.DataFrame, traits: Sequence[str],
                                      term="intercept" if term == "const" else term,
                                      coef=float(fit.params[term]), low=float(ci.loc[term, 0]),
                                      high=float(ci.loc[term, 1]), p=float(fit.pvalues[term]),
-                                     trainers=len(per), r2=float(fit.rsquared)))
+                                     trainers=len(per),
+                                     r2=float(fit.rsquared) if joint or term != "const"
+                                     else np.nan))
     return pd.DataFrame(rows)
 
 
@@ -439,7 +442,8 @@ def _regression(doc: Any, ctx: Any, gains: pd.DataFrame, traits: list[str]) -> N
     doc.para("Per technique and metric: OLS of each trainer's mean paired gain (over all the "
              "technique's cells; trainers with every cell) on the drawn trainer parameters, "
              "each standardised over the trainers (coefficient = change in mean gain per sd "
-             f"of the trait), HC3 robust standard errors, 95% CIs. Trainers with every cell: "
+             f"of the trait), HC3 robust standard errors, 95% t intervals; not corrected for the "
+             f"number of traits. Trainers with every cell: "
              f"{have}." + (f" Fewer than the joint model of {len(traits)} traits needs "
                            f"({len(traits) + 3}) for some technique: there each trait is "
                            "fitted alone, so its slope does not adjust for the other traits."
@@ -455,7 +459,7 @@ def _regression(doc: Any, ctx: Any, gains: pd.DataFrame, traits: list[str]) -> N
         "coefficient (95% CI)": [_ci(e, lo, hi) for e, lo, hi in
                                  zip(reg["coef"], reg["low"], reg["high"], strict=True)],
         "p": [_p(p) for p in reg["p"]], "trainers": reg["trainers"],
-        "R²": [f"{x:.2f}" for x in reg["r2"]]})
+        "R²": ["n/a" if not np.isfinite(x) else f"{x:.2f}" for x in reg["r2"]]})
     doc.table(shown, "trait regression")
     task = str(ctx.runs["task"].iloc[0])
     title = f"{ctx.prefix}{task}: trainer traits and the gain over SARSA-only"
