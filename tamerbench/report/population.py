@@ -40,6 +40,8 @@ KEYS = ("study", "task", "replicate")
 """A run and its SARSA-only pair share these."""
 BOOTSTRAP = 2000
 """Resamples of the replicates for the gain-per-minute CI."""
+MIN_BOOTSTRAP = 5
+"""Fewest replicates for a bootstrap CI (with fewer, a percentile CI is far too narrow)."""
 VERDICTS = ("helps", "hurts", "neutral")
 
 
@@ -121,7 +123,7 @@ def _ratio_ci(gain: np.ndarray, minutes: np.ndarray, rng: np.random.Generator,
     if not np.isfinite(m) or m <= 0:
         return np.nan, np.nan, np.nan
     est = gain.mean() / m
-    if gain.size < 2:
+    if gain.size < MIN_BOOTSTRAP:
         return est, np.nan, np.nan
     idx = rng.integers(0, gain.size, size=(BOOTSTRAP, gain.size))
     den = minutes[idx].mean(axis=1)
@@ -139,7 +141,8 @@ def gain_per_minute(gains: pd.DataFrame, rng: np.random.Generator,
     Per group: ``n`` pairs, ``minutes`` (mean simulated minutes of training per run),
     ``gain_<metric>`` (mean paired gain) and ``per_min_<metric>`` = mean gain / mean minutes
     (a ratio of means: reward per episode gained per minute of a trainer's time), with a
-    percentile bootstrap CI (``BOOTSTRAP`` resamples of the replicates; a technique's row
+    percentile bootstrap CI (``BOOTSTRAP`` resamples of the replicates, none with fewer than
+    ``MIN_BOOTSTRAP`` replicates; a technique's row
     resamples whole replicates across its conditions, so each trainer stays one unit; it
     uses only the replicates that have every condition of the technique).
     ``level`` is "condition" or "technique" (all of a technique's conditions pooled).
@@ -370,7 +373,8 @@ def _effort(doc: Any, ctx: Any, gains: pd.DataFrame) -> None:
              "(same seed, same drawn trainer). Gain: run minus pair, in reward per episode. "
              "Minutes: simulated minutes the trainer was active (simultaneous: its training "
              "episodes; sequential: phase 1). Gain per minute = mean gain / mean minutes, 95% "
-             f"percentile bootstrap CI over replicates ({BOOTSTRAP} resamples); a technique's "
+             f"percentile bootstrap CI over replicates ({BOOTSTRAP} resamples; n/a with fewer than "
+             f"{MIN_BOOTSTRAP} replicates); a technique's "
              "first row pools its conditions, resampling whole replicates.")
     shown = pd.DataFrame({
         "technique": table["technique"], "condition": table["condition"], "runs": table["n"],
