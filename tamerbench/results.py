@@ -870,12 +870,14 @@ def _assemble(found: Inspection) -> pd.DataFrame:
     rows = np.lexsort((episodes.column("episode").to_numpy(), run))
     run = run[rows]
     eps = episodes.drop_columns(["run_id"]).take(pa.array(rows)).to_pandas()
+    # Columns are taken as arrays of their own dtype (one take each): converting string
+    # columns to numpy objects and back costs more than the rest of the load.
     columns: dict[str, Any] = {}
     for c in SPEC_COLUMNS:
-        columns[c] = params[c].to_numpy()[run] if c in params else np.full(len(run), None)
-    columns |= {c: eps[c].to_numpy() for c in eps.columns}
-    columns |= {c: params[c].to_numpy()[run] for c in params.columns if c not in SPEC_COLUMNS}
-    return pd.DataFrame(columns)
+        columns[c] = params[c].array.take(run) if c in params else np.full(len(run), None)
+    columns |= {c: eps[c].array for c in eps.columns}
+    columns |= {c: params[c].array.take(run) for c in params.columns if c not in SPEC_COLUMNS}
+    return pd.DataFrame(columns, copy=False)
 
 
 def _episode_table(units: list[Unit], param_names: set[str]) -> pa.Table:

@@ -149,6 +149,28 @@ def test_holm_on_a_hand_example():
     assert reject.tolist() == [True, False, True]
 
 
+def test_holm_equals_statsmodels_multipletests_on_random_families():
+    from statsmodels.stats.multitest import multipletests
+
+    rng = np.random.default_rng(5)
+    for m in (1, 2, 5, 17):
+        for _ in range(50):
+            p = rng.uniform(0, 0.2, m) ** rng.uniform(0.5, 3)
+            p[rng.uniform(size=m) < 0.1] = p[0]  # ties
+            reject, adj = stats.holm(p, 0.05)
+            want_reject, want_adj, _, _ = multipletests(p, alpha=0.05, method="holm")
+            assert reject.tolist() == want_reject.tolist()
+            assert adj == pytest.approx(want_adj, rel=1e-12, abs=0)
+
+
+def test_a12_equals_the_mann_whitney_u_over_n1_n2():
+    rng = np.random.default_rng(6)
+    for _ in range(30):
+        a, b = rng.integers(0, 6, rng.integers(2, 12)), rng.integers(0, 6, rng.integers(2, 12))
+        u = sps.mannwhitneyu(a.astype(float), b.astype(float)).statistic
+        assert stats.a12(a, b) == pytest.approx(u / (a.size * b.size), rel=1e-12)
+
+
 def test_intersection_union_needs_every_test_to_reject():
     assert stats.intersection_union([0.01, 0.02, 0.03, 0.049])
     assert not stats.intersection_union([0.01, 0.02, 0.03, 0.06])

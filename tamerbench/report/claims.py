@@ -29,10 +29,6 @@ def conditions(runs: pd.DataFrame) -> pd.DataFrame:
     return out.reset_index().sort_values(["task", *order, "condition"], ignore_index=True)
 
 
-def _same(x: object, y: object) -> bool:
-    return bool((pd.isna(x) and pd.isna(y)) or x == y)
-
-
 def matched_baselines(conds: pd.DataFrame, row: pd.Series, technique: str) -> list[str]:
     """Baseline conditions of ``technique`` that ``row`` (a conditions() row) is compared with.
 
@@ -40,15 +36,21 @@ def matched_baselines(conds: pd.DataFrame, row: pd.Series, technique: str) -> li
     trainer, ``trainer_*`` and ``hhat_*`` parameters are preferred (the TAMER-only policy
     of the same Ĥ, as in the paper); if none has them, all candidates are used.
     """
+    keys = [c for c in ("trainer", *stats.trainer_columns(conds), *stats.hhat_columns(conds))
+            if c in conds] if technique == "tamer" else []
+    # only the columns needed: filtering every column of a wide frame per call is slow
+    conds = conds[[c for c in ("task", "technique", "variant", "condition", *keys) if c in conds]]
     cand = conds[(conds["task"] == row["task"]) & (conds["technique"] == technique)]
     if "variant" in conds:
         cand = cand[cand["variant"] == row["variant"]]
     cand = cand[cand["condition"] != row["condition"]]
     if technique == "tamer":
-        keys = [c for c in ("trainer", *stats.trainer_columns(conds), *stats.hhat_columns(conds))
-                if c in conds]
-        same = cand[[all(_same(b[k], row[k]) for k in keys) for _, b in cand.iterrows()]]
-        cand = same if len(same) else cand
+        match = np.ones(len(cand), dtype=bool)
+        for k in keys:
+            col = cand[k]
+            match &= (col.isna().to_numpy() if pd.isna(row[k])
+                      else (col == row[k]).fillna(False).to_numpy(dtype=bool))
+        cand = cand[match] if match.any() else cand
     return list(cand["condition"])
 
 

@@ -17,7 +17,6 @@ from dataclasses import dataclass, field
 import matplotlib as mpl
 import numpy as np
 import pandas as pd
-import seaborn as sns
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
@@ -34,6 +33,32 @@ ZOOM_EPISODES = {"mountain_car": 75, "cart_pole": 30}
 """Episodes of the early-episode panel, as in the paper's Fig. 1 (75) and Fig. 2 (30)."""
 FONT = {"font.size": 8.5, "axes.titlesize": 9, "axes.labelsize": 8.5, "legend.fontsize": 7.5,
         "xtick.labelsize": 7.5, "ytick.labelsize": 7.5}
+#: seaborn's "whitegrid" style, written out so that drawing a report does not import seaborn
+#: (its import is slower than drawing most figures).
+WHITEGRID = {
+    "figure.facecolor": "white", "axes.labelcolor": ".15", "xtick.direction": "out",
+    "ytick.direction": "out", "xtick.color": ".15", "ytick.color": ".15", "axes.axisbelow": True,
+    "grid.linestyle": "-", "text.color": ".15", "font.family": ["sans-serif"],
+    "font.sans-serif": ["Arial", "DejaVu Sans", "Liberation Sans", "Bitstream Vera Sans",
+                        "sans-serif"],
+    "lines.solid_capstyle": "round", "patch.edgecolor": "w", "patch.force_edgecolor": True,
+    "xtick.top": False, "ytick.right": False, "axes.grid": True, "axes.facecolor": "white",
+    "axes.edgecolor": ".8", "grid.color": ".8", "axes.spines.left": True,
+    "axes.spines.bottom": True, "axes.spines.right": True, "axes.spines.top": True,
+    "xtick.bottom": False, "ytick.left": False}
+#: seaborn's "colorblind" palette (Wong-style, colour-blind safe), as hex colours.
+COLORBLIND = ("#0173b2", "#de8f05", "#029e73", "#d55e00", "#cc78bc", "#ca9161", "#fbafe4",
+              "#949494", "#ece133", "#56b4e9")
+
+
+def palette(n: int) -> list[object]:
+    """``n`` distinct colours: the colour-blind palette for up to 8, else viridis samples.
+
+    The same colours as ``seaborn.color_palette("colorblind" or "viridis", n)``.
+    """
+    if n <= 8:
+        return [COLORBLIND[i % len(COLORBLIND)] for i in range(n)]
+    return [tuple(c[:3]) for c in mpl.colormaps["viridis"](np.linspace(0, 1, n + 2)[1:-1])]
 
 
 @dataclass(frozen=True)
@@ -79,7 +104,7 @@ def _styled(draw: Callable[..., Figure]) -> Callable[..., Figure]:
     """Draw inside the report's style: white grid, small fonts (read when text is made)."""
     @functools.wraps(draw)
     def wrapper(*args: object, **kwargs: object) -> Figure:
-        with sns.axes_style("whitegrid"), mpl.rc_context(FONT):
+        with mpl.rc_context({**WHITEGRID, **FONT}):
             return draw(*args, **kwargs)
     return wrapper
 
@@ -95,7 +120,7 @@ def line_styles(conditions: pd.DataFrame,
     out: dict[str, dict[str, object]] = {}
     base = [b for b in ("sarsa", "tamer") if b in baselines]
     others = conditions[~conditions["technique"].isin(base)]["condition"]
-    colors = sns.color_palette("colorblind" if len(others) <= 8 else "viridis", len(others))
+    colors = palette(len(others))
     colors = dict(zip(others, colors, strict=True))
     n_tamer = 0
     for cond, tech in zip(conditions["condition"], conditions["technique"], strict=True):
@@ -196,10 +221,11 @@ def scores(summary: pd.DataFrame, values: Mapping[tuple[str, str], np.ndarray],
     axes = _axes(fig, 1, len(METRICS))[0]
     styles = line_styles(conditions)
     techs = [t for t in conditions["technique"].unique() if t not in ("sarsa", "tamer")]
-    palette = dict(zip(techs, sns.color_palette("colorblind", len(techs)), strict=True))
+    colors = dict(zip(techs, [COLORBLIND[i % len(COLORBLIND)] for i in range(len(techs))],
+                      strict=True))
     for cond, tech in zip(conditions["condition"], conditions["technique"], strict=True):
-        if tech in palette:  # one colour per technique: rows of a technique read as a group
-            styles[cond]["color"] = palette[tech]
+        if tech in colors:  # one colour per technique: rows of a technique read as a group
+            styles[cond]["color"] = colors[tech]
     rng = np.random.default_rng(0)  # jitter of the dots only
     for ax, (metric, label) in zip(axes, METRICS.items(), strict=True):
         s = summary[summary["metric"] == metric].set_index("condition")

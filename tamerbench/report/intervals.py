@@ -249,12 +249,12 @@ def _xlim(values: list[np.ndarray], bounds: tuple[float, float]) -> tuple[float,
 
 
 def _color(label: str, i: int) -> dict[str, Any]:
-    import seaborn as sns
+    from tamerbench.report.figures import COLORBLIND
 
     for tech, style in BASE_STYLE.items():
         if label == {"sarsa": "SARSA-only", "tamer": "TAMER-only"}[tech]:
             return style
-    return dict(color=sns.color_palette("colorblind", MAX_ROWS)[i % MAX_ROWS], ls="-")
+    return dict(color=COLORBLIND[i % MAX_ROWS % len(COLORBLIND)], ls="-")
 
 
 EST_STYLE = {"mean": dict(color="#0072B2", marker="o", dy=-0.27),

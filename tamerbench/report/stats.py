@@ -18,7 +18,6 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 from statsmodels.stats.meta_analysis import effectsize_smd
-from statsmodels.stats.multitest import multipletests
 from statsmodels.stats.power import TTestIndPower
 
 METRICS: dict[str, str] = {
@@ -327,7 +326,8 @@ def hedges_g(a: Sequence[float], b: Sequence[float]) -> float:
 def a12(a: Sequence[float], b: Sequence[float]) -> float:
     """Vargha-Delaney A12 = P(a > b) + 0.5 P(a = b) = Mann-Whitney U of ``a`` / (n1 n2)."""
     a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
-    return float(stats.mannwhitneyu(a, b).statistic / (a.size * b.size))
+    wins = (a[:, None] > b[None, :]).sum() + 0.5 * (a[:, None] == b[None, :]).sum()
+    return float(wins / (a.size * b.size))
 
 
 def a12_bootstrap(a: Sequence[float], b: Sequence[float], rng: np.random.Generator,
@@ -382,9 +382,17 @@ def holm(pvalues: Sequence[float], alpha: float = 0.05) -> tuple[np.ndarray, np.
     """Holm correction of one family: (reject, adjusted p). NaN p-values stay NaN, not rejected."""
     p = np.asarray(pvalues, dtype=float)
     reject, adj = np.zeros(p.size, dtype=bool), np.full(p.size, np.nan)
-    ok = ~np.isnan(p)
-    if ok.any():
-        reject[ok], adj[ok], _, _ = multipletests(p[ok], alpha=alpha, method="holm")
+    ok = np.flatnonzero(~np.isnan(p))
+    if ok.size:
+        # Holm's step-down, as statsmodels' multipletests(method="holm") computes it
+        # (that function runs gc.collect() on every call, which costs seconds on a big heap).
+        order = np.argsort(p[ok], kind="mergesort")
+        sp = p[ok][order]
+        factors = np.arange(sp.size, 0, -1)
+        fails = np.flatnonzero(sp > alpha / factors)
+        rej = np.arange(sp.size) < (fails[0] if fails.size else sp.size)
+        reject[ok[order]] = rej
+        adj[ok[order]] = np.minimum(np.maximum.accumulate(sp * factors), 1.0)
     return reject, adj
 
 
