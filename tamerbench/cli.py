@@ -30,7 +30,7 @@ def _add_validate(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("validate", help="check a study file and print its runs; writes nothing",
                        description="Validate a study file: print conditions, runs, steps.")
     p.add_argument("study", help="study file (TOML)")
-    p.set_defaults(handler="tamerbench.study:cli_validate")
+    p.set_defaults(handler="tamerbench.cli:cli_validate")
 
 
 def _add_report(sub: argparse._SubParsersAction) -> None:
@@ -97,6 +97,48 @@ def _add_live(sub: argparse._SubParsersAction) -> None:
                    help="wall seconds each step is shown (default: credit.step_seconds, 0.2)")
     p.add_argument("--no-browser", action="store_true", help="only print the page's address")
     p.set_defaults(handler="tamerbench.live.command:cli_live")
+
+
+def power_lines(runs: int, alpha: float = 0.05, power: float = 0.8) -> list[str]:
+    """What ``runs`` per condition can detect: the lines ``validate`` prints after the study.
+
+    Effects are Cohen's d (the difference in units of the metric's run-to-run standard
+    deviation, which is not known before the runs exist), from
+    :func:`tamerbench.report.power.detectable_effect`. The paper-findings contrasts at a
+    best or worst β test only the replicates not used to select β (docs/report.md).
+    """
+    from tamerbench.report.contrast import D_REF
+    from tamerbench.report.findings import SELECTION_EVERY
+    from tamerbench.report.power import detectable_effect, power_at
+
+    def d(n: int, alternative: str) -> str:
+        v = detectable_effect(n, alpha, power, alternative)
+        return f"d >= {v:.2f}" if v == v else "nothing (fewer than 2 runs)"
+
+    test = sum(1 for r in range(runs) if r % SELECTION_EVERY)
+    at_ref = power_at(D_REF, test, alpha, "greater")
+    verdict = ("enough for a 'reproduced' verdict" if at_ref >= power else
+               "too little: such findings are 'inconclusive: underpowered'")
+    return [
+        f"power (Cohen's d: difference / run-to-run SD of the metric, which is unknown until "
+        f"the runs exist; {power:.0%} power, alpha = {alpha}):",
+        f"  two conditions, {runs} runs each: two-sided {d(runs, 'two-sided')}, "
+        f"one-sided {d(runs, 'greater')}",
+        f"  paper-findings contrasts at a best/worst beta: {test} test runs per arm, one-sided "
+        f"{d(test, 'greater')}; power {at_ref:.2f} at d = {D_REF} ({verdict})"
+        if at_ref == at_ref else
+        f"  paper-findings contrasts at a best/worst beta: {test} test runs per arm: no test",
+    ]
+
+
+def cli_validate(args: argparse.Namespace) -> int:
+    """``tamerbench validate STUDY``: print the expanded study and its power; write nothing."""
+    from tamerbench.study import describe, load_study
+
+    study = load_study(args.study)
+    print(describe(study))
+    print("\n".join(power_lines(study.runs)))
+    return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
