@@ -75,14 +75,20 @@ def test_report_tables_have_their_headers_and_condition_rows(report):
         assert f"| {cond} | " in md
     assert "#### mean reward over the run: conditions vs baseline 'sarsa'" in md
     assert "#### end-run reward (last 10 episodes): conditions vs baseline 'tamer'" in md
-    assert "| p (Holm) | significant (Holm) | Hedges' g | A12 (95% bootstrap CI) |" in md
-    assert "Significant after correction: action_biasing b=1, action_biasing b=2." in md
+    # a beta grid against a baseline is an exploratory family: BH, and every result says
+    # better or worse
+    assert "| p (BH) | result | Hedges' g | A12 (95% bootstrap CI) |" in md
+    assert ("exploratory grid, Benjamini-Hochberg. Significantly better than 'tamer': "
+            "action_biasing b=1, action_biasing b=2. Significantly worse than 'tamer': none."
+            in md)
+    assert "| better |" in md and "significant (Holm)" not in md
 
 
 def test_full_success_power_note_and_provenance(report):
     _, md, _ = report
     full = md.split("### Full success")[1].split("###")[0]
-    assert "| action_biasing b=1 | <0.001 | <0.001 | <0.001 | <0.001 | yes |" in full
+    # the synthetic conditions share replicates 0..5: paired tests (common random numbers)
+    assert "| action_biasing b=1 | <0.001 | <0.001 | <0.001 | <0.001 | paired t | yes |" in full
     assert "Power note" in md and "n = 6: d >= 1.80" in md
     assert md.index("## Study file and provenance") > md.index("### Full success")
     assert 'name = "synth"' in md and "| git_commit | deadbeef |" in md

@@ -234,8 +234,10 @@ def test_comparisons_families_and_holm():
     assert sizes.loc[("mean_reward", "s")] == 3  # t, ab1, ab2 against SARSA-only
     assert sizes.loc[("mean_reward", "t")] == 2  # ab1, ab2; SARSA is not mirrored
     fam = comp[(comp["metric"] == "end_reward") & (comp["baseline"] == "s")]
-    reject, adj = stats.holm(fam["p"])
-    assert fam["p_holm"].tolist() == pytest.approx(adj.tolist())
+    # action biasing at two betas: an exploratory grid, corrected by BH (tests/test_claims.py)
+    assert set(fam["correction"]) == {"BH"}
+    assert fam["p_adj"].tolist() == pytest.approx(
+        sps.false_discovery_control(fam["p"], method="bh").tolist())
     assert fam.set_index("condition")["significant"].to_dict() == {
         "t": True, "ab1": True, "ab2": False}
 

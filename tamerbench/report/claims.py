@@ -1,4 +1,4 @@
-"""Claims of a study: comparisons with the baselines, Holm families, full success, power.
+"""Claims of a study: comparisons with the baselines (Holm or BH families), full success, power.
 
 Every function takes the *run frame* of :func:`tamerbench.report.stats.per_run_metrics`
 (one row per run, one scalar per metric; the run is the unit of analysis).
@@ -12,8 +12,10 @@ from collections.abc import Iterator
 
 import numpy as np
 import pandas as pd
+from scipy import stats as sps
 
 from tamerbench.report import stats
+from tamerbench.report.contrast import compare
 
 BASELINES = ("sarsa", "tamer")
 SWEEP_AXES = ("beta", "cs")
@@ -87,8 +89,12 @@ def comparisons(runs: pd.DataFrame, rng: np.random.Generator, alpha: float = 0.0
 
     Two-sided Welch test with the CI of the difference (condition - baseline), Hedges' g,
     A12 (with a display-only bootstrap CI drawn from ``rng``) and Brunner-Munzel p.
-    ``p_holm``/``significant``: Holm correction within each family (task x metric x
-    baseline condition) at ``alpha``.
+    A family is one task x metric x baseline condition. ``correction``: "Holm" for a
+    pre-declared family (each technique once), "BH" (Benjamini-Hochberg,
+    ``scipy.stats.false_discovery_control``) for an exploratory one (a technique at several
+    β / c_s / trainer settings, :func:`exploratory`); ``p_adj`` is the adjusted p,
+    ``significant`` means p_adj < ``alpha`` and ``direction`` says "better" or "worse"
+    (the sign of the difference) for every significant row, "" otherwise.
     """
     conds, values = conditions(runs), _values(runs)
     rows = []
@@ -103,41 +109,77 @@ def comparisons(runs: pd.DataFrame, rng: np.random.Generator, alpha: float = 0.0
     if out.empty:
         return out
     families = out.groupby(["task", "metric", "baseline"], sort=False)
-    return pd.concat([_holm_family(fam, alpha) for _, fam in families], ignore_index=True)
+    return pd.concat([_correct(fam, alpha) for _, fam in families], ignore_index=True)
 
 
-def _holm_family(fam: pd.DataFrame, alpha: float) -> pd.DataFrame:
-    reject, adj = stats.holm(fam["p"], alpha)
-    return fam.assign(family_size=len(fam), p_holm=adj, significant=reject)
+def exploratory(family: pd.DataFrame) -> bool:
+    """Whether a family of comparisons is an exploratory grid (corrected by BH, not Holm).
+
+    It is when some technique in it has several conditions: a β, c_s or trainer grid.
+    """
+    return bool((family.groupby("technique")["condition"].nunique() > 1).any())
+
+
+def _correct(fam: pd.DataFrame, alpha: float) -> pd.DataFrame:
+    if exploratory(fam):
+        p = fam["p"].to_numpy(dtype=float)
+        adj = np.full(p.size, np.nan)
+        ok = np.isfinite(p)
+        if ok.any():
+            adj[ok] = sps.false_discovery_control(p[ok], method="bh")
+        reject, method = np.nan_to_num(adj, nan=np.inf) < alpha, "BH"
+    else:
+        (reject, adj), method = stats.holm(fam["p"], alpha), "Holm"
+    direction = np.where(reject, np.where(fam["diff"] > 0, "better", "worse"), "")
+    return fam.assign(family_size=len(fam), correction=method, p_adj=adj, significant=reject,
+                      direction=direction)
+
+
+def _replicates(runs: pd.DataFrame) -> dict[tuple[str, str], np.ndarray] | None:
+    """(task, condition) -> the runs' replicate indices, in the order of :func:`_values`."""
+    if "replicate" not in runs:
+        return None
+    return {(task, cond): grp["replicate"].to_numpy(dtype=int)
+            for (task, cond), grp in runs.groupby(["task", "condition"], sort=False)}
 
 
 def full_success(runs: pd.DataFrame, alpha: float = 0.05) -> pd.DataFrame:
     """The paper's full-success test per non-baseline condition with both baselines matched.
 
-    Intersection-union test of four one-sided Welch tests (condition > SARSA-only and
+    Intersection-union test of four one-sided tests (condition > SARSA-only and
     > TAMER-only, on mean reward and end-run reward), each at ``alpha``, no correction.
+    Each test is paired by replicate when both arms hold the same replicates (common
+    random numbers: replicate r of every condition shares its environment stream), else
+    Welch (:func:`tamerbench.report.contrast.compare`); ``tests`` names the tests used.
     Empty when a task lacks either baseline.
     """
-    conds, values = conditions(runs), _values(runs)
+    conds, values, reps = conditions(runs), _values(runs), _replicates(runs)
     rows = []
     for _, row in conds[~conds["technique"].isin(BASELINES)].iterrows():
         for s in matched_baselines(conds, row, "sarsa"):
             for t in matched_baselines(conds, row, "tamer"):
-                rows.append(_success_row(values, row, s, t, alpha))
+                rows.append(_success_row(values, reps, row, s, t, alpha))
     return pd.DataFrame(rows)
 
 
-def _success_row(values: dict[tuple[str, str, str], np.ndarray], row: pd.Series, sarsa: str,
+def _success_row(values: dict[tuple[str, str, str], np.ndarray],
+                 reps: dict[tuple[str, str], np.ndarray] | None, row: pd.Series, sarsa: str,
                  tamer: str, alpha: float) -> dict[str, object]:
     out: dict[str, object] = dict(task=row["task"], condition=row["condition"],
                                   technique=row["technique"], sarsa=sarsa, tamer=tamer)
+    tests = set()
     for base_name, base in (("sarsa", sarsa), ("tamer", tamer)):
+        rep_a = reps[row["task"], row["condition"]] if reps is not None else None
+        rep_b = reps[row["task"], base] if reps is not None else None
         for metric in stats.METRICS:
             a = values[row["task"], row["condition"], metric]
             b = values[row["task"], base, metric]
-            out[f"p_{metric}_{base_name}"] = stats.welch(a, b, alternative="greater").p
+            res = compare(a, b, "greater", alpha, rep_a, rep_b)
+            out[f"p_{metric}_{base_name}"] = res["p"]
+            tests.add(res["test"])
     out["full_success"] = stats.intersection_union(
         [v for k, v in out.items() if k.startswith("p_")], alpha)
+    out["tests"] = " / ".join(sorted(tests))
     return out
 
 

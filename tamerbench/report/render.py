@@ -255,10 +255,17 @@ def _methods(doc: Doc, ctx: Context) -> None:
         "Vargha-Delaney A12 (probability that a run of the condition beats a baseline run; "
         "its CI is a percentile bootstrap, for display only), and a Brunner-Munzel p-value as "
         "a pre-declared robustness check.",
-        f"Multiple comparisons: Holm correction at alpha = {ctx.alpha} within each family "
-        "(one task x metric x baseline condition); 'significant' refers to the Holm-adjusted p.",
+        "Multiple comparisons with the baselines: one family per task x metric x baseline "
+        "condition. A family where each technique appears once is pre-declared and "
+        "Holm-corrected; a family holding a beta / c_s / trainer grid (a technique at several "
+        "settings) is exploratory and Benjamini-Hochberg-corrected "
+        f"(scipy.stats.false_discovery_control), both at alpha = {ctx.alpha}. Every "
+        "significant result says better or worse (the sign of the difference).",
         "Full success (paper): beats both baselines on both metrics; an intersection-union "
-        f"test of four one-sided Welch tests, each at alpha = {ctx.alpha}, no correction.",
+        f"test of four one-sided tests, each at alpha = {ctx.alpha}, no correction. Each test "
+        "is a paired t-test on replicate-matched runs when both arms hold the same "
+        "replicates (common random numbers: replicate r of every condition shares its "
+        "environment stream), else Welch's t-test.",
     ])
 
 
@@ -403,8 +410,8 @@ def _comparison_table(fam: pd.DataFrame) -> pd.DataFrame:
         "Welch t": [_num(t, ".2f") for t in fam["t"]],
         "df": [_num(d, ".1f") for d in fam["df"]],
         "p": fam["p"].map(_p),
-        "p (Holm)": fam["p_holm"].map(_p),
-        "significant (Holm)": fam["significant"].map({True: "yes", False: "no"}),
+        f"p ({fam['correction'].iloc[0]})": fam["p_adj"].map(_p),
+        "result": [d or "no significant difference" for d in fam["direction"]],
         "Hedges' g": [_num(g, ".2f") for g in fam["hedges_g"]],
         "A12 (95% bootstrap CI)": [_ci(*r, ".2f")
                                    for r in fam[["a12", "a12_low", "a12_high"]].to_numpy()],
@@ -422,11 +429,14 @@ def _comparisons(doc: Doc, ctx: Context) -> None:
         return
     for (metric, base), fam in comp.groupby(["metric", "baseline"], sort=False):
         doc.heading(4, f"{_metric_label(metric, runs)}: conditions vs baseline '{base}'")
-        better = fam["significant"] & (fam["diff"] > 0)
-        worse = fam["significant"] & (fam["diff"] < 0)
-        doc.para(f"Holm family of {len(fam)} test(s). Significant after correction: "
-                 f"{', '.join(fam.loc[fam['significant'], 'condition']) or 'none'}. "
-                 f"Better than '{base}': {int(better.sum())}; worse: {int(worse.sum())}.")
+        method = fam["correction"].iloc[0]
+        kind = ("exploratory grid, Benjamini-Hochberg" if method == "BH"
+                else "pre-declared family, Holm")
+        better = fam.loc[fam["direction"] == "better", "condition"]
+        worse = fam.loc[fam["direction"] == "worse", "condition"]
+        doc.para(f"{len(fam)} test(s), {kind}. Significantly better than '{base}': "
+                 f"{', '.join(better) or 'none'}. Significantly worse than '{base}': "
+                 f"{', '.join(worse) or 'none'}.")
         doc.table(_comparison_table(fam), f"comparisons with '{base}'")
 
 
@@ -447,8 +457,10 @@ def _full_success(doc: Doc, ctx: Context) -> None:
                        ("p_mean_reward_tamer", "mean > TAMER-only"),
                        ("p_end_reward_tamer", "end-run > TAMER-only")):
         table[f"p ({label})"] = fs[col].map(_p)
+    table["test"] = fs["tests"]
     table["full success"] = fs["full_success"].map({True: "yes", False: "no"})
-    doc.para(f"One-sided Welch p-values; full success iff all four are below alpha = "
+    doc.para(f"One-sided p-values (paired t-test by replicate where both arms hold the same "
+             f"replicates, else Welch); full success iff all four are below alpha = "
              f"{ctx.alpha} (intersection-union test, no correction needed).")
     doc.table(table, "full success")
 
