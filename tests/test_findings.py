@@ -120,6 +120,39 @@ def test_edge_of_range_best_beta_is_flagged() -> None:
     assert "action_biasing (H1): best beta" not in notes  # its optimum 10 is bracketed
 
 
+def test_edge_flags_name_the_unbracketed_techniques_only() -> None:
+    runs = paper_like()[0]
+    flags = " ".join(F.edge_flags(runs, "beta"))
+    assert "control_sharing (H1): best beta 1 at the edge" in flags
+    assert "action_biasing (H1)" not in flags  # its optimum 10 is bracketed
+    # move action biasing's optimum to its largest beta: now it is flagged too
+    top = runs.loc[runs["technique"] == "action_biasing", "beta"].max()
+    lifted = runs.assign(mean_reward=runs["mean_reward"] + np.where(
+        (runs["technique"] == "action_biasing") & (runs["beta"] == top), 1e4, 0.0))
+    assert f"action_biasing (H1): best beta {top:g} at the edge" in " ".join(
+        F.edge_flags(lifted, "beta"))
+    assert F.edge_flags(runs.drop(columns="replicate"), "beta") == []
+
+
+def test_edge_flags_are_visible_in_findings_table_and_sensitivity_section() -> None:
+    from tamerbench.report import render
+
+    runs, episodes = paper_like()
+    doc = render.Doc()
+    F.add_findings(doc, runs, episodes, 0.05)
+    md = "\n".join(doc.md)
+    table = md.split("| finding | claim | verdict |")[1].split("\n\n")[0]
+    row1 = next(line for line in table.splitlines() if line.startswith("| 1 |"))
+    assert "control_sharing (H1): best beta 1 at the edge of the tested range" in row1
+    seq = runs[runs["study"] == "seq-mc"]
+    doc = render.Doc()
+    render._sensitivity(doc, render.Context(episodes.iloc[:0], seq, []), "mountain_car")
+    md = "\n".join(doc.md)
+    assert "### Sensitivity and robustness" in md and "Optimum not bracketed" in md
+    assert "control_sharing (H1): best beta 1 at the edge" in md
+    assert "action_biasing (H1)" not in md.split("Optimum not bracketed")[1]
+
+
 def test_paired_test_used_for_replicate_matched_arms() -> None:
     comp = F.components(paper_like()[0], 0.05)
     made = comp[comp["missing"] == ""]

@@ -298,6 +298,33 @@ def select(cands: list[Cond], at: str, param: str) -> Selected:
     return Selected(c, v, note)
 
 
+def edge_flags(runs: pd.DataFrame, param: str) -> list[str]:
+    """Notes of every technique whose best ``param`` lies at the edge of its tested range.
+
+    Per study, task, mode, technique, Ĥ source and training start, over the conditions
+    that sweep ``param`` (at least two values), the best is chosen as the findings choose
+    it (:func:`select`, on the selection replicates). Baselines are not swept.
+    """
+    if param not in runs or "replicate" not in runs:
+        return []
+    notes, scopes = [], index(runs)
+    for (study, task), conds in sorted(scopes.items()):
+        groups: dict[tuple, list[Cond]] = {}
+        for c in conds:
+            if c.technique not in BASELINES:
+                groups.setdefault((c.mode, c.technique, c.source, c.train_start), []).append(c)
+        for cands in groups.values():
+            if len({getattr(c, param) for c in cands}) < 2:
+                continue
+            try:
+                note = select(cands, "best", param).note
+            except LookupError:  # no selection replicates
+                continue
+            if "edge" in note:
+                notes.append(note if len(scopes) == 1 else f"{study}, {task}: {note}")
+    return notes
+
+
 class Scope(NamedTuple):
     """The conditions of one study on one task in the finding's mode."""
 

@@ -497,6 +497,21 @@ def _sensitivity(doc: Doc, ctx: Context, task: str) -> None:
         doc.figure(name, figures.to_png(fig),
                    f"{title}{per} (mean over runs, 95% CI cut to the possible return range, "
                    "dots: runs; horizontal lines: baselines)")
+        if param in claims.SWEEP_AXES:
+            _edge_note(doc, ctx, param)
+
+
+def _edge_note(doc: Doc, ctx: Context, param: str) -> None:
+    """Say which techniques have their best ``param`` at the edge of the tested range."""
+    flags = findings.edge_flags(ctx.runs, param)
+    how = (f"best {param} by mean reward over the run on the selection replicates "
+           f"(r % {findings.SELECTION_EVERY} == 0), as the findings choose it")
+    if flags:
+        doc.para(f"Optimum not bracketed ({how}): " + "; ".join(flags) + ". A larger (or "
+                 f"smaller) {param} than tested may do better, so these techniques may be "
+                 "under-rated; widen the grid to bracket their optimum.")
+    else:
+        doc.para(f"Every swept technique's best {param} lies inside its tested range ({how}).")
 
 
 def _spread_baselines(shown: pd.DataFrame, facets: list[str]) -> pd.DataFrame:
