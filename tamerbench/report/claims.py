@@ -40,8 +40,6 @@ def matched_baselines(conds: pd.DataFrame, row: pd.Series, technique: str) -> li
     """
     keys = [c for c in ("trainer", *stats.trainer_columns(conds), *stats.hhat_columns(conds))
             if c in conds] if technique == "tamer" else []
-    # only the columns needed: filtering every column of a wide frame per call is slow
-    conds = conds[[c for c in ("task", "technique", "variant", "condition", *keys) if c in conds]]
     cand = conds[(conds["task"] == row["task"]) & (conds["technique"] == technique)]
     if "variant" in conds:
         cand = cand[cand["variant"] == row["variant"]]
@@ -56,13 +54,21 @@ def matched_baselines(conds: pd.DataFrame, row: pd.Series, technique: str) -> li
     return list(cand["condition"])
 
 
+def _matching_columns(conds: pd.DataFrame) -> pd.DataFrame:
+    """The columns :func:`matched_baselines` reads (filtering a wide frame per call is slow)."""
+    keys = ("task", "technique", "variant", "condition", "trainer",
+            *stats.trainer_columns(conds), *stats.hhat_columns(conds))
+    return conds[[c for c in keys if c in conds]]
+
+
 def _pairs(conds: pd.DataFrame) -> Iterator[tuple[pd.Series, str]]:
     """(condition row, baseline condition) for every comparison; baselines are not mirrored."""
-    for _, row in conds.iterrows():
+    narrow = _matching_columns(conds)
+    for _, row in narrow.iterrows():
         for i, base in enumerate(BASELINES):
             if row["technique"] in BASELINES[: i + 1]:
                 continue
-            for b in matched_baselines(conds, row, base):
+            for b in matched_baselines(narrow, row, base):
                 yield row, b
 
 
@@ -153,7 +159,7 @@ def full_success(runs: pd.DataFrame, alpha: float = 0.05) -> pd.DataFrame:
     Welch (:func:`tamerbench.report.contrast.compare`); ``tests`` names the tests used.
     Empty when a task lacks either baseline.
     """
-    conds, values, reps = conditions(runs), _values(runs), _replicates(runs)
+    conds, values, reps = _matching_columns(conditions(runs)), _values(runs), _replicates(runs)
     rows = []
     for _, row in conds[~conds["technique"].isin(BASELINES)].iterrows():
         for s in matched_baselines(conds, row, "sarsa"):
