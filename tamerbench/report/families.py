@@ -178,11 +178,15 @@ def _significant_lists(fam: pd.DataFrame, label: str) -> str:
     return f"Significantly better: {better}. Significantly worse: {worse}."
 
 
-def add_technique_comparisons(doc: Any, runs: pd.DataFrame, alpha: float = 0.05) -> None:
-    """Add "Technique vs technique at the best β" (Holm families) to ``doc``."""
+def add_technique_comparisons(doc: Any, runs: pd.DataFrame, alpha: float = 0.05
+                              ) -> pd.DataFrame:
+    """Add "Technique vs technique at the best β" (Holm families) to ``doc``.
+
+    Returns the :func:`technique_pairs` frame (for :func:`add_exploratory`'s power table).
+    """
     t = technique_pairs(runs, alpha)
     if t.empty:
-        return
+        return t
     doc.heading(2, "Technique vs technique at the best β")
     doc.para(f"Best β per technique selected on the replicates r % {fnd.SELECTION_EVERY} == 0 "
              "by mean reward over the run; every pair tested two-sided on the other "
@@ -197,10 +201,15 @@ def add_technique_comparisons(doc: Any, runs: pd.DataFrame, alpha: float = 0.05)
         doc.para(f"Holm family of {len(fam)}. " + _significant_lists(lab, "pair")
                  + " ('better' means a above b.)")
         doc.table(_pair_table(fam))
+    return t
 
 
-def add_exploratory(doc: Any, runs: pd.DataFrame, alpha: float = 0.05) -> None:
-    """Add "Exploratory grids" (BH families) and the power of every family to ``doc``."""
+def add_exploratory(doc: Any, runs: pd.DataFrame, alpha: float = 0.05,
+                    pairs: pd.DataFrame | None = None) -> None:
+    """Add "Exploratory grids" (BH families) and the power of every family to ``doc``.
+
+    ``pairs``: the :func:`technique_pairs` of ``runs`` if already computed.
+    """
     g = exploratory_grid(runs, alpha)
     if g.empty:
         return
@@ -221,7 +230,7 @@ def add_exploratory(doc: Any, runs: pd.DataFrame, alpha: float = 0.05) -> None:
             "result": [d or "no significant difference" for d in fam["direction"]],
             "g": [_fmt(x, ".2f") for x in fam["g"]],
             "runs needed": [_fmt(n, ".0f") for n in fam["runs_needed"]]}))
-    add_power(doc, g, technique_pairs(runs, alpha), alpha)
+    add_power(doc, g, technique_pairs(runs, alpha) if pairs is None else pairs, alpha)
 
 
 def add_power(doc: Any, grid: pd.DataFrame, pairs: pd.DataFrame, alpha: float) -> None:

@@ -651,8 +651,8 @@ def render(episodes: pd.DataFrame, manifest: Mapping[str, Any] | Sequence[Mappin
         for task in sorted(sub.runs["task"].unique()):
             _task_sections(doc, sub.subset(task=task) if len(ctx.studies) == 1
                            else ctx.subset(study, task))
-    families.add_technique_comparisons(doc, ctx.runs, ctx.alpha)
-    families.add_exploratory(doc, ctx.runs, ctx.alpha)
+    pairs = families.add_technique_comparisons(doc, ctx.runs, ctx.alpha)
+    families.add_exploratory(doc, ctx.runs, ctx.alpha, pairs)
     intervals.add_intervals(doc, ctx.runs, ctx.rng)
     _provenance(doc, ctx)
     return doc
