@@ -276,3 +276,8 @@ def test_findings_section_is_written() -> None:
     assert [line.split(" | ")[2] for line in table.strip().splitlines()[2:]] == \
         list(v["verdict"]) == ["reproduced"] * 9
     assert "### Contrasts behind the verdicts" in md and "Finding 9: " in md
+
+
+def test_a_study_on_which_no_finding_is_measurable_gives_no_contrast_table():
+    """A study none of whose findings can be measured (e.g. a cause study) must still report."""
+    assert F.component_table(pd.DataFrame()).empty

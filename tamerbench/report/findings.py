@@ -630,7 +630,9 @@ def verdict_table(v: pd.DataFrame) -> pd.DataFrame:
 
 
 def component_table(comp: pd.DataFrame) -> pd.DataFrame:
-    """Every contrast behind the verdicts, formatted."""
+    """Every contrast behind the verdicts, formatted (empty when none could be measured)."""
+    if "condition_a" not in comp.columns:  # no finding measurable: the frame has no columns
+        return pd.DataFrame()
     c = comp[comp["missing"].fillna("") == ""]
     side = {"greater": "a > b", "less": "a < b", "equivalent": "a ≈ b", "two-sided": "a ≠ b"}
     return pd.DataFrame({
