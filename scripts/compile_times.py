@@ -36,8 +36,8 @@ def profile(study: Path) -> dict:
     t0 = time.perf_counter()
     from numba.core import event as ev
 
-    from tamerbench.run import run
-    from tamerbench.study import load_study
+    from tamerbench.engine.loop import run
+    from tamerbench.harness.study import load_study
 
     t_import = time.perf_counter() - t0
     first: dict[str, object] = {}

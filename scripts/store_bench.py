@@ -10,7 +10,7 @@ as wall time and as the driver process's CPU time (which a loaded machine inflat
 with the serial child's CPU time apart. Then
 it reports the folder's bytes per run (all files) next to the raw bytes of the episode
 metrics themselves (8 bytes per value of each per-episode array), and the time of
-``tamerbench.results.load`` of the whole folder. Goals (docs/cluster.md): driver overhead
+``tamerbench.harness.results.load`` of the whole folder. Goals (docs/cluster.md): driver overhead
 <= 2 ms per run, disk <= 4 KB per run plus the episode metrics, load of 10,000 runs <= 2 s.
 """
 
@@ -58,9 +58,9 @@ def instant(spec: RunSpec) -> dict[str, np.ndarray]:
 
 def measure(runs: int, episodes: int, backend: str, workers: int, out: Path) -> dict:
     """Run the synthetic study into ``out`` and measure it."""
-    from tamerbench import results
-    from tamerbench.execute import run_study
-    from tamerbench.study import parse_study
+    from tamerbench.harness import results
+    from tamerbench.harness.execute import run_study
+    from tamerbench.harness.study import parse_study
 
     betas = max(1, runs // 200)
     replicates = max(1, runs // (2 * betas))

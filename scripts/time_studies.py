@@ -4,7 +4,7 @@
     python scripts/time_studies.py --workers 1 studies/paper-sim-cp.toml
     python scripts/time_studies.py --max-runs 40 --json   # first 40 runs of each, JSON
 
-Every study runs with :func:`tamerbench.execute.run_study` on Ray, exactly as ``tamerbench
+Every study runs with :func:`tamerbench.harness.execute.run_study` on Ray, exactly as ``tamerbench
 run`` does, into a temporary results folder that is deleted afterwards. Before the clock
 starts, one episode of every condition runs in this process, so numba's cache is warm
 (a cold cache is compiled there, untimed). One local Ray instance serves all studies; its
@@ -17,7 +17,7 @@ wall time is the driver's and Ray's alone: its runs/s is the most one driver sus
 Per study the script prints its wall time, runs/s, env steps/s (from the written
 records), and how the workers' time ``workers x wall`` divides:
 
-* ``compute``: inside :func:`tamerbench.run.run`, measured in the workers (wall and CPU);
+* ``compute``: inside :func:`tamerbench.engine.loop.run`, measured in the workers (wall and CPU);
 * ``first``: from the study's start to each worker's first run (task dispatch, worker
   start-up and import, the cache load);
 * ``tail``: from each worker's last run to the study's end (load imbalance of the last
@@ -63,8 +63,8 @@ class TimedRun:
         self.log_dir, self.simulate = log_dir, simulate
 
     def __call__(self, spec: Any) -> dict[str, np.ndarray]:
-        """:func:`tamerbench.run.run`, timed (or its simulation)."""
-        from tamerbench.run import run
+        """:func:`tamerbench.engine.loop.run`, timed (or its simulation)."""
+        from tamerbench.engine.loop import run
 
         if self.simulate:  # one real one-episode run per worker process gives the dtypes
             cache = sys.modules.setdefault("_time_studies_template", type(sys)("_t"))
@@ -85,7 +85,7 @@ class TimedRun:
 
 def warm(study: Any) -> float:
     """One episode of every condition in this process (compiles or loads numba's cache)."""
-    from tamerbench.run import run
+    from tamerbench.engine.loop import run
 
     t0 = time.perf_counter()
     seen = set()
@@ -126,9 +126,9 @@ def split(per: dict[int, list[tuple[float, float, float]]], start: float, end: f
 def time_study(path: str, out_root: str, workers: int, max_runs: int | None,
                simulate: bool = False) -> dict[str, Any]:
     """Run one study (warm cache, open Ray session) and return its timing row."""
-    from tamerbench import results
-    from tamerbench.execute import run_study
-    from tamerbench.study import load_study
+    from tamerbench.harness import results
+    from tamerbench.harness.execute import run_study
+    from tamerbench.harness.study import load_study
 
     study = load_study(path)
     if max_runs is not None:  # the first replicates of every condition: about max_runs runs

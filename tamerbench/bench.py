@@ -66,7 +66,7 @@ PURE_PYTHON = "mc-sarsa-8x8"
 
 def _timed_run(spec: RunSpec) -> tuple[int, float]:
     """Steps and seconds of one whole run (setup by ``prepare`` and the compiled ``execute``)."""
-    from tamerbench.run import execute, prepare
+    from tamerbench.engine.loop import execute, prepare
 
     start = time.perf_counter()
     records = execute(prepare(spec))
@@ -113,7 +113,7 @@ def compile_times(names: list[str]) -> dict[str, float]:
     compiled code then joins this process's cache folder, so a first ``bench`` compiles
     once, not twice.
     """
-    from tamerbench import _numba_cache
+    from tamerbench.base import numba_cache as _numba_cache
 
     with tempfile.TemporaryDirectory() as cache:
         env = dict(os.environ, NUMBA_CACHE_DIR=cache)
@@ -167,7 +167,7 @@ def gymnasium_loop(n_steps: int = 20000, per_dim: int = 8, seed: int = 0) -> dic
 
 def knn_query_cost(samples: int = 10_000, queries: int = 2000, seed: int = 0) -> dict[str, float]:
     """Microseconds per k-NN Ĥ prediction (both cart-pole actions) after ``samples`` samples."""
-    from tamerbench import hhat
+    from tamerbench.engine import hhat
     from tamerbench.tasks import task_info
 
     info = task_info("cart_pole")
@@ -236,7 +236,7 @@ def cli_bench(args: Any) -> int:
         known = set(CONFIGS) | {"gymnasium-loop", "knn-query-10k"}
         bad = [n for n in only if n not in known]
         if bad:
-            from tamerbench.errors import UserError
+            from tamerbench.base.errors import UserError
 
             raise UserError(f"--only: unknown configuration {bad[0]!r}; allowed: "
                             + ", ".join(sorted(known)))

@@ -57,12 +57,12 @@ def human_model_path(name: str, directory: Path = HUMAN_DIR) -> Path:
 
 
 def _run_keep(spec: RunSpec) -> tuple[dict[str, np.ndarray], Any, Any]:
-    """:func:`tamerbench.run.run`, also returning the run's human side and loop config.
+    """:func:`tamerbench.engine.loop.run`, also returning the run's human side and loop config.
 
     The calibration needs the trained Ĥ and the trainer's phase-1 counters, which the
     per-episode records do not hold; the prepared engine exposes both.
     """
-    from tamerbench import run as loop
+    from tamerbench.engine import loop
 
     engine = loop.prepare(spec)
     records = loop.execute(engine)
@@ -71,7 +71,7 @@ def _run_keep(spec: RunSpec) -> tuple[dict[str, np.ndarray], Any, Any]:
 
 def _h_on_sample(hu: Any, cfg: Any) -> np.ndarray:
     """Ĥ of every action at every agreement-sample state, shape (n, n_actions)."""
-    from tamerbench import hhat
+    from tamerbench.engine import hhat
 
     n = hu.sample.shape[0]
     out = np.zeros((n, cfg.n_actions))
@@ -257,7 +257,7 @@ def calibrate(out: Path, replicates: int = 8, human_dir: Path = HUMAN_DIR) -> di
     import json
     import time
 
-    from tamerbench.results import atomic_write
+    from tamerbench.harness.results import atomic_write
 
     def write_text(path: Path, text: str) -> None:
         atomic_write(path, lambda fh: fh.write(text.encode()))
@@ -326,7 +326,7 @@ def render(summary: dict[str, Any]) -> str:
 
 def cli_calibrate(args: Any) -> int:
     """``tamerbench calibrate``: exit 2 when the human models are missing."""
-    from tamerbench.errors import UserError
+    from tamerbench.base.errors import UserError
 
     if getattr(args, "log", None):
         from tamerbench.live.calibrate import cli_calibrate_log

@@ -10,7 +10,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from tamerbench.errors import UserError
+from tamerbench.base.errors import UserError
 
 
 def _add_run(sub: argparse._SubParsersAction) -> None:
@@ -23,7 +23,7 @@ def _add_run(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--address", default=None,
                    help="Ray cluster address (default: $RAY_ADDRESS, else local)")
     p.add_argument("--resume", action="store_true", help="run only the runs that are missing")
-    p.set_defaults(handler="tamerbench.execute:cli_run")
+    p.set_defaults(handler="tamerbench.harness.execute:cli_run")
 
 
 def _add_validate(sub: argparse._SubParsersAction) -> None:
@@ -147,7 +147,7 @@ def power_lines(runs: int, alpha: float = 0.05, power: float = 0.8) -> list[str]
 
 def cli_validate(args: argparse.Namespace) -> int:
     """``tamerbench validate STUDY``: print the expanded study and its power; write nothing."""
-    from tamerbench.study import describe, load_study
+    from tamerbench.harness.study import describe, load_study
 
     study = load_study(args.study)
     print(describe(study))

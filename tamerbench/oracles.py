@@ -35,9 +35,9 @@ from typing import Any, NamedTuple
 import numpy as np
 from numba import njit
 
-from tamerbench._jit import kernel
-from tamerbench.atomic import atomic_write
-from tamerbench.errors import UserError
+from tamerbench.base.atomic import atomic_write
+from tamerbench.base.errors import UserError
+from tamerbench.base.jit import kernel
 from tamerbench.spec import TASKS, VARIANT_DEFAULTS, VARIANTS
 from tamerbench.tasks import TASK_CODES, VARIANT_CODES, env_reset, env_step, task_info
 from tamerbench.tasks.cart_pole import (

@@ -1,6 +1,6 @@
 """Frozen run specifications and the run-parameter schema: every parameter declared once.
 
-A :class:`RunSpec` is the single input of a run. Study files (``tamerbench.study``)
+A :class:`RunSpec` is the single input of a run. Study files (``tamerbench.harness.study``)
 expand into RunSpecs. Each field of RunSpec and of its parameter tables is declared once,
 with :func:`param`: its type (the annotation), its allowed values or range, its default
 and where that default comes from, and a one-line meaning. Everything else is derived
@@ -32,7 +32,7 @@ from typing import Any
 
 import numpy as np
 
-from tamerbench.ranges import INT64_MAX, Range
+from tamerbench.base.ranges import INT64_MAX, Range
 from tamerbench.trainers import presets as _presets
 
 # --- names (the compiled loop numbers its codes from these tuples) ------------------------------
@@ -92,7 +92,7 @@ def param(allowed: Range | tuple[str, ...] | None = None, doc: str = "", *,
     """Declare one run parameter (a dataclass field with its schema in the metadata).
 
     Args:
-        allowed: A :class:`~tamerbench.ranges.Range` of numbers, a tuple of allowed
+        allowed: A :class:`~tamerbench.base.ranges.Range` of numbers, a tuple of allowed
             strings, or ``None`` (any value of the field's type; integers within int64).
         doc: One-line meaning.
         default: The dataclass default (``None`` when another source supplies it).

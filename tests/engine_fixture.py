@@ -73,7 +73,7 @@ def cases(hhat_dir: Path = HHAT_DIR) -> dict[str, RunSpec]:
 
 def records(spec: RunSpec) -> dict[str, np.ndarray]:
     """The record arrays of one run, through the public ``run``."""
-    from tamerbench.run import run
+    from tamerbench.engine.loop import run
 
     return run(spec)
 

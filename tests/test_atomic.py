@@ -5,7 +5,7 @@ import stat
 
 import pytest
 
-from tamerbench.atomic import atomic_write
+from tamerbench.base.atomic import atomic_write
 
 
 @pytest.mark.parametrize("content", [b"abc", "abc", lambda fh: fh.write(b"abc")])

@@ -102,7 +102,7 @@ def test_time_studies_runs_a_study_on_ray(capsys):
                     str(ROOT / "studies" / "paper-sim-mc.toml")]) == 0
     out = json.loads(capsys.readouterr().out)
     (row,) = out["studies"]
-    from tamerbench.study import load_study
+    from tamerbench.harness.study import load_study
 
     conditions = len(load_study(ROOT / "studies" / "paper-sim-mc.toml").conditions)  # 5 > 2
     assert row["study"] == "paper-sim-mc" and row["runs"] == conditions and row["steps"] > 0

@@ -124,9 +124,9 @@ def _fake_arrays(spec) -> dict[str, np.ndarray]:
 
 
 def test_claims_from_a_results_folder(tmp_path):
-    """The real data path: run files written by tamerbench.results, loaded back."""
-    from tamerbench import results
-    from tamerbench.study import parse_study
+    """The real data path: run files written by tamerbench.harness.results, loaded back."""
+    from tamerbench.harness import results
+    from tamerbench.harness.study import parse_study
 
     study = parse_study(SEQ_TEXT, tmp_path)
     store = results.open_store(study, tmp_path / "results")

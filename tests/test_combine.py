@@ -3,8 +3,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as hs
 
-from tamerbench import combine as cb
-from tamerbench.features import make_rbf, rbf_active
+from tamerbench.engine import combine as cb
+from tamerbench.engine.features import make_rbf, rbf_active
 from tamerbench.spec import TECHNIQUES
 
 BETA_TECHS = [cb.SARSA, cb.REWARD_SHAPING, cb.Q_AUGMENTATION, cb.ACTION_BIASING,

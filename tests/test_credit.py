@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import scipy.stats as st
 
-from tamerbench import credit as cr
+from tamerbench.engine import credit as cr
 from tamerbench.spec import CreditParams
 
 UNI = cr.make_credit_model(CreditParams())  # uniform [0.2, 0.8], 0.2 s steps, extrapolate
@@ -209,7 +209,7 @@ def test_streaming_loop_with_every_step_trainer():
 def test_pure_python_path():
     code = (
         "import numpy as np\n"
-        "from tamerbench import credit as cr, combine as cb\n"
+        "from tamerbench.engine import credit as cr, combine as cb\n"
         "from tamerbench.trainers import events as ev\n"
         "from tamerbench.spec import CreditParams\n"
         "m = cr.make_credit_model(CreditParams(density='gamma'))\n"

@@ -56,7 +56,7 @@ def _offences(text: str) -> list[str]:
 
 def test_scan_covers_the_package_and_docs() -> None:
     files = {p.relative_to(REPO).as_posix() for p in _scanned_files()}
-    assert {"README.md", "docs/engine.md", "tamerbench/hhat.py",
+    assert {"README.md", "docs/engine.md", "tamerbench/engine/hhat.py",
             "studies/paper-seq-mc.toml"} <= files
 
 

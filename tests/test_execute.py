@@ -18,11 +18,12 @@ import pandas as pd
 import pyarrow.parquet
 import pytest
 
-from tamerbench import cli, execute, results
-from tamerbench.errors import UserError
-from tamerbench.execute import StudyFailed, batches, run_study
-from tamerbench.progress import Progress
-from tamerbench.study import load_study
+from tamerbench import cli
+from tamerbench.base.errors import UserError
+from tamerbench.harness import execute, results
+from tamerbench.harness.execute import StudyFailed, batches, run_study
+from tamerbench.harness.progress import Progress
+from tamerbench.harness.study import load_study
 
 DATA = Path(__file__).parent / "data"
 sys.path.insert(0, str(DATA))
@@ -349,8 +350,8 @@ def test_batches_cost_runs_at_their_tasks_speed():
     # the same step bound costs STEPS_PER_SECOND's ratio more seconds on cart pole
     from dataclasses import replace
 
+    from tamerbench.harness.study import STEPS_PER_SECOND, max_env_steps
     from tamerbench.spec import RunSpec
-    from tamerbench.study import STEPS_PER_SECOND, max_env_steps
 
     mc = [RunSpec(task="mountain_car", episodes=10, max_steps=1000, seed=1, replicate=r)
           for r in range(64)]
@@ -404,7 +405,7 @@ def by_value():
 def test_ray_matches_serial_with_the_real_engine_and_resume_is_a_no_op(tmp_path, monkeypatch):
     monkeypatch.delenv("RAY_ADDRESS", raising=False)
     path = study_file(tmp_path)
-    from tamerbench.run import run
+    from tamerbench.engine.loop import run
 
     reference = serial_reference(tmp_path, path, run_fn=run)
     study = load_study(path)
@@ -729,7 +730,7 @@ def test_ctrl_c_interrupts_the_address_check(kind):
     """With a long timeout, SIGINT stops the check at once (before the timeout passes)."""
     code = ("import signal, sys\n"
             "signal.signal(signal.SIGINT, signal.default_int_handler)\n"
-            "from tamerbench.execute import check_head\n"
+            "from tamerbench.harness.execute import check_head\n"
             "print('go', flush=True)\n"
             "try:\n"
             "    check_head(sys.argv[1], timeout=600)\n"

@@ -3,8 +3,8 @@ import math
 import numpy as np
 import pytest
 
-from tamerbench.features import make_rbf, rbf_active, rbf_dense
-from tamerbench.sarsa import make_learner, q_values
+from tamerbench.engine.features import make_rbf, rbf_active, rbf_dense
+from tamerbench.engine.sarsa import make_learner, q_values
 
 MC_LOW, MC_HIGH = np.array([-1.2, -0.07]), np.array([0.6, 0.07])
 
@@ -77,7 +77,7 @@ def test_state_action_layout_with_bias():
 def test_unit_normalisation_at_rel_width_r_equals_symmetric_at_2r():
     """``sarsa.normalise``: [0, 1] at relWidth r gives the same features as [-1, 1] at 2r
     (the distances halve and Knox's w halves twice over)."""
-    from tamerbench.run import q_grid
+    from tamerbench.engine.loop import q_grid
     from tamerbench.spec import RunSpec, SarsaParams, resolve
 
     unit = q_grid(resolve(RunSpec(sarsa=SarsaParams(normalise="unit", rbf_per_dim=34,

@@ -1,5 +1,5 @@
 """Findings verdicts on synthetic studies built so that each finding holds, fails or is
-underpowered, and once on a results folder written and loaded through tamerbench.results."""
+underpowered, and once on a results folder written and loaded through tamerbench.harness.results."""
 
 from __future__ import annotations
 
@@ -226,9 +226,9 @@ def _fake_arrays(spec, levels: dict) -> dict[str, np.ndarray]:
 
 
 def test_findings_from_a_results_folder(tmp_path) -> None:
-    """The real data path: run files written by tamerbench.results, loaded back."""
-    from tamerbench import results
-    from tamerbench.study import parse_study
+    """The real data path: run files written by tamerbench.harness.results, loaded back."""
+    from tamerbench.harness import results
+    from tamerbench.harness.study import parse_study
 
     study = parse_study(SIM_CP_TEXT, tmp_path)
     store = results.open_store(study, tmp_path / "results")

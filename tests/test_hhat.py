@@ -11,8 +11,8 @@ from hypothesis import strategies as st
 from numba import njit
 from numba.core import config as numba_config
 
-from tamerbench import hhat
-from tamerbench.features import make_rbf, rbf_active, rbf_dense
+from tamerbench.engine import hhat
+from tamerbench.engine.features import make_rbf, rbf_active, rbf_dense
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "knox-mc-hhat"
 needs_data = pytest.mark.skipif(

@@ -244,10 +244,11 @@ def test_imports_run_down_the_layers():
 
 
 def test_validating_imports_no_compiled_code():
-    code = ("import sys, tamerbench.study, tamerbench.cli\n"
+    study = "tamerbench.harness.study" if (PACKAGE / "harness").is_dir() else "tamerbench.study"
+    code = (f"import sys, {study}, tamerbench.cli\n"
             "tamerbench.cli.main(['validate', 'studies/quickstart.toml'])\n")
     check = "import sys; assert 'numba' not in sys.modules, 'numba imported'"
-    res = subprocess.run([sys.executable, "-c", "import tamerbench.study; " + check],
+    res = subprocess.run([sys.executable, "-c", f"import {study}; " + check],
                          capture_output=True, text=True, cwd=PACKAGE.parent)
     assert res.returncode == 0, res.stderr
     res = subprocess.run([sys.executable, "-c", code + check], capture_output=True, text=True,

@@ -7,7 +7,7 @@ import time
 import numpy as np
 import pytest
 
-from tamerbench import results
+from tamerbench.harness import results
 from tamerbench.live import params
 from tamerbench.trainers.replay import load_log, load_schedule
 from tests.browser import browser_page

@@ -134,7 +134,7 @@ def test_calibration_recovers_a_simulated_persons_parameters(tmp_path):
     assert abs(e["repeat_gap"] - REPEAT_GAP) < 0.04
 
     # the preset is a valid study trainer table and the report states the numbers
-    from tamerbench.study import parse_study
+    from tamerbench.harness.study import parse_study
 
     text = ('[study]\nname = "x"\nseed = 0\nruns = 1\nepisodes = 2\n[defaults]\n'
             'technique = "tamer"\nmode = "sequential"\ntrain_episodes = 1\n'

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tamerbench.run import begin_episode, default_training, execute, prepare, run, step
+from tamerbench.engine.loop import begin_episode, default_training, execute, prepare, run, step
 from tamerbench.spec import EligibilityParams, HhatParams, RunSpec, SarsaParams, TrainerParams
 from tamerbench.trainers.core import REPLAY_TIME
 from tamerbench.trainers.replay import load_log, load_schedule, write_log

@@ -6,7 +6,7 @@ import json
 
 import pytest
 
-from tamerbench.errors import UserError
+from tamerbench.base.errors import UserError
 from tamerbench.live import params
 from tamerbench.live.server import MAX_BODY, BadMessage, LiveServer, parse_command
 from tests.live_helpers import command, make_session, request, serving

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tamerbench import results
+from tamerbench.harness import results
 from tamerbench.live import params
 from tamerbench.live.session import PRESSES_FILE, SESSION_FILE
 from tamerbench.trainers.core import REPLAY_TIME
@@ -51,8 +51,8 @@ def drive(session, server, presses: int, stop_after: int | None = None) -> list[
 
 def replay_records(folder: Path) -> dict[str, np.ndarray]:
     """Run the saved study.toml (the replay trainer on the saved log) in this process."""
-    from tamerbench.run import run
-    from tamerbench.study import load_study
+    from tamerbench.engine.loop import run
+    from tamerbench.harness.study import load_study
 
     spec = load_study(folder / params.STUDY_NAME).specs[0]
     cwd = os.getcwd()
@@ -165,8 +165,8 @@ def test_ctrl_c_writes_the_session(tmp_path):
 
 @pytest.mark.slow
 def test_training_switches_within_episodes_are_logged_and_replay_exactly(tmp_path):
-    from tamerbench.run import prepare
-    from tamerbench.study import load_study
+    from tamerbench.engine.loop import prepare
+    from tamerbench.harness.study import load_study
     from tamerbench.trainers.replay import load_schedule
 
     session = make_session(tmp_path, ["study.episodes=3", "train_episodes=2",

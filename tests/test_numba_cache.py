@@ -3,7 +3,7 @@ import re
 import subprocess
 import sys
 
-from tamerbench._numba_cache import source_digest
+from tamerbench.base.numba_cache import source_digest
 
 
 def test_digest_changes_with_any_source_file(tmp_path):
@@ -19,8 +19,8 @@ def test_digest_changes_with_any_source_file(tmp_path):
 def test_cache_folder_is_keyed_by_the_source(tmp_path):
     env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
     env["XDG_CACHE_HOME"] = str(tmp_path)
-    code = ("import tamerbench._jit, numba.core.config as c; "
-            "from tamerbench._numba_cache import source_digest; "
+    code = ("import tamerbench.base.jit, numba.core.config as c; "
+            "from tamerbench.base.numba_cache import source_digest; "
             "print(c.CACHE_DIR, source_digest())")
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
                          check=True)
@@ -30,7 +30,7 @@ def test_cache_folder_is_keyed_by_the_source(tmp_path):
 
 def test_numba_cache_dir_wins(tmp_path):
     env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "mine"))
-    code = "import tamerbench._jit, numba.core.config as c; print(c.CACHE_DIR)"
+    code = "import tamerbench.base.jit, numba.core.config as c; print(c.CACHE_DIR)"
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
                          check=True)
     assert out.stdout.strip() == str(tmp_path / "mine")
@@ -38,7 +38,7 @@ def test_numba_cache_dir_wins(tmp_path):
 
 def test_uncompiled_modules_hold_no_compiled_code():
     """Files left out of the cache key define no compiled function and use no numba."""
-    from tamerbench._numba_cache import PACKAGE, _seen_by_compiled_code
+    from tamerbench.base.numba_cache import PACKAGE, _seen_by_compiled_code
 
     left_out = [p for p in PACKAGE.rglob("*.py")
                 if not _seen_by_compiled_code(p.relative_to(PACKAGE).as_posix())]
@@ -59,7 +59,7 @@ def test_editing_the_report_keeps_the_cache_key(tmp_path):
 
 
 def test_adopt_copies_missing_cache_files_and_keeps_existing(tmp_path, monkeypatch):
-    from tamerbench._numba_cache import adopt, folder
+    from tamerbench.base.numba_cache import adopt, folder
 
     monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "user"))
     src = tmp_path / "fresh"

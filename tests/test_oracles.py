@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tamerbench.errors import UserError
+from tamerbench.base.errors import UserError
 from tamerbench.oracles import (
     EVAL_EPISODES,
     Oracle,

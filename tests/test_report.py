@@ -204,8 +204,8 @@ STUDIES = Path(__file__).resolve().parents[1] / "studies"
 
 def _run_reduced(root: Path, name: str, subs: dict[str, str], extra: str = "") -> Path:
     """Run a reduced copy of ``studies/<name>.toml`` (serial backend) under ``root``."""
-    from tamerbench.execute import run_study
-    from tamerbench.study import load_study
+    from tamerbench.harness.execute import run_study
+    from tamerbench.harness.study import load_study
 
     text = (STUDIES / f"{name}.toml").read_text()
     for pattern, repl in subs.items():
@@ -287,7 +287,7 @@ def test_prior_learning_pairs_only_conditions_equal_but_for_the_window(simultane
 
 @pytest.mark.slow
 def test_trainer_diagnostics_match_the_run_files(simultaneous):
-    from tamerbench import results
+    from tamerbench.harness import results
     from tamerbench.report import stats
 
     src, out = simultaneous

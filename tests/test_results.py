@@ -15,9 +15,9 @@ import pyarrow.parquet as pq
 import pytest
 
 import tamerbench
-from tamerbench import results
-from tamerbench.errors import UserError
-from tamerbench.study import parse_study
+from tamerbench.base.errors import UserError
+from tamerbench.harness import results
+from tamerbench.harness.study import parse_study
 
 sys.path.insert(0, str(Path(__file__).parent / "data"))
 from fake_run import fake_run  # noqa: E402

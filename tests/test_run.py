@@ -6,9 +6,9 @@ import sys
 import numpy as np
 import pytest
 
-from tamerbench.features import rbf_active
-from tamerbench.run import q_grid, run
-from tamerbench.sarsa import argmax_ties, make_learner, q_values
+from tamerbench.engine.features import rbf_active
+from tamerbench.engine.loop import q_grid, run
+from tamerbench.engine.sarsa import argmax_ties, make_learner, q_values
 from tamerbench.spec import RunSpec, SarsaParams, resolve
 from tamerbench.tasks import TASK_CODES, VARIANT_CODES, env_reset, env_step
 
@@ -41,7 +41,7 @@ def test_same_seed_same_curve_other_seed_differs():
 
 
 def test_compiled_and_pure_python_agree():
-    code = ("import json; from tamerbench.run import run; from tamerbench.spec import *;"
+    code = ("import json; from tamerbench.engine.loop import run; from tamerbench.spec import *;"
             "o = run(RunSpec(task='mountain_car', episodes=4, sarsa=SarsaParams(rbf_per_dim=8)));"
             "print(json.dumps([int(x) for x in o['steps']]))")
     env = dict(os.environ, NUMBA_DISABLE_JIT="1")
@@ -110,7 +110,7 @@ def test_feature_layout_matches_knox_human_model(knox_hhat_dir):
 _NRT_BALANCE = """
 import json
 from numba.core.runtime import rtsys
-from tamerbench.run import run
+from tamerbench.engine.loop import run
 from tamerbench.spec import HhatParams, RunSpec, TrainerParams
 specs = [
     RunSpec(task="mountain_car", episodes=3),
@@ -146,7 +146,7 @@ print(json.dumps(out))
 
 
 def test_compiled_loop_neither_leaks_nor_double_frees():
-    """Per-step code runs without reference counting (``tamerbench._jit.kernel``).
+    """Per-step code runs without reference counting (``tamerbench.base.jit.kernel``).
 
     Numba's allocation statistics over three further runs of each mode, and over direct
     Python calls of a kernel, must balance: every array handed to compiled code is

@@ -4,7 +4,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from tamerbench.run import run
+from tamerbench.engine.loop import run
 from tamerbench.spec import HhatParams, RunSpec, SarsaParams, TrainerParams
 
 GRID = dict(rbf_per_dim=8, rel_width=0.5)

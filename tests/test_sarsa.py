@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from tamerbench.sarsa import (
+from tamerbench.engine.sarsa import (
     ACCUMULATING,
     REPLACING,
     argmax_ties,

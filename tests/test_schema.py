@@ -10,9 +10,9 @@ from pathlib import Path
 import pytest
 
 from tamerbench import cli, spec
-from tamerbench.ranges import INT64_MAX
+from tamerbench.base.ranges import INT64_MAX
+from tamerbench.harness.study import header_schema, schema
 from tamerbench.spec import RunSpec, TrainerParams, resolve
-from tamerbench.study import header_schema, schema
 
 HEADER = {"name": '"t"', "seed": "1", "runs": "2", "episodes": "20"}
 

@@ -6,7 +6,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tamerbench.run import (
+from tamerbench.engine.loop import (
     RECORD_FIELDS,
     Records,
     begin_episode,
@@ -147,8 +147,8 @@ def test_push_reward_needs_a_live_run_with_a_learnable_hhat():
 
 
 def test_warm_cache_runs_one_short_run_per_shape():
-    from tamerbench.run import warm_cache
-    from tamerbench.study import load_study
+    from tamerbench.engine.loop import warm_cache
+    from tamerbench.harness.study import load_study
 
     study = Path(__file__).resolve().parents[1] / "studies" / "quickstart.toml"
     specs = load_study(study).specs  # SARSA-only and three Ĥ techniques

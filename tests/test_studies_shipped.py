@@ -4,7 +4,7 @@ from pathlib import Path
 
 import pytest
 
-from tamerbench.study import load_study
+from tamerbench.harness.study import load_study
 
 STUDIES = sorted((Path(__file__).resolve().parents[1] / "studies").glob("*.toml"))
 SHARED = Path(__file__).resolve().parents[2] / "shared" / "data" / "knox-mc-hhat"

@@ -9,9 +9,9 @@ from pathlib import Path
 import pytest
 
 from tamerbench import cli
-from tamerbench.errors import UserError
+from tamerbench.base.errors import UserError
+from tamerbench.harness.study import key_table, load_study, max_env_steps, parse_study, schema
 from tamerbench.spec import resolve
-from tamerbench.study import key_table, load_study, max_env_steps, parse_study, schema
 
 HEADER = 'name = "t"\nseed = 1\nruns = 2\nepisodes = 20'
 DEFAULTS = 'task = "mountain_car"\nsarsa.rbf_per_dim = 8'

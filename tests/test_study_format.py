@@ -6,8 +6,8 @@ from pathlib import Path
 
 import pytest
 
-from tamerbench.errors import UserError
-from tamerbench.study import parse_study
+from tamerbench.base.errors import UserError
+from tamerbench.harness.study import parse_study
 
 HEAD = '[study]\nname = "t"\nseed = 1\nruns = 2\nepisodes = 30\n\n[defaults]\nmode = "sequential"\n'
 

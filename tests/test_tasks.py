@@ -16,7 +16,7 @@ import pytest
 from gymnasium.utils import seeding
 from gymnasium.utils.env_checker import check_env
 
-from tamerbench.gym_ids import SIMULATOR_IDS
+from tamerbench.base.gym_ids import SIMULATOR_IDS
 from tamerbench.spec import VARIANT_DEFAULTS
 from tamerbench.tasks import (
     TASK_CODES,
@@ -166,7 +166,7 @@ def test_check_env(env_id):
 
 
 def test_registration_is_idempotent():
-    from tamerbench.gym_ids import register_envs
+    from tamerbench.base.gym_ids import register_envs
 
     register_envs()
     register_envs()

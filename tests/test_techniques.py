@@ -5,7 +5,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from tamerbench.run import run
+from tamerbench.engine.loop import run
 from tamerbench.spec import TECHNIQUES, HhatParams, RunSpec, SarsaParams, TrainerParams
 
 KNOX = TrainerParams("knox-handcoded")

@@ -5,9 +5,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from tamerbench import cli, results
+from tamerbench import cli
+from tamerbench.harness import results
+from tamerbench.harness.study import load_study
 from tamerbench.spec import RunSpec, TrainerParams, resolve
-from tamerbench.study import load_study
 from tamerbench.trainers import presets
 
 HEAD = '[study]\nname = "t"\nseed = 1\nruns = 1\nepisodes = 3\n\n[defaults]\ntechnique = "tamer"\n'
@@ -79,7 +80,7 @@ def test_missing_log_exits_2_at_validate(tmp_path, capsys):
 
 
 def test_replay_run_works_from_another_directory(tmp_path, monkeypatch):
-    from tamerbench.run import run
+    from tamerbench.engine.loop import run
 
     folder = tmp_path / "studies"
     write_log(folder)

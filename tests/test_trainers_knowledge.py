@@ -10,17 +10,17 @@ import numpy as np
 import pytest
 
 from tamerbench import spec
-from tamerbench.credit import (
+from tamerbench.base.errors import UserError
+from tamerbench.engine.credit import (
     credit_apply_event,
     credit_model,
     credit_push_step,
     credit_share,
     make_credit_buffer,
 )
-from tamerbench.errors import UserError
+from tamerbench.harness.study import parse_study
 from tamerbench.oracles import Oracle, oracle_q, save_oracle
 from tamerbench.spec import TrainerParams
-from tamerbench.study import parse_study
 from tamerbench.trainers import core
 from tamerbench.trainers import events as ev
 from tamerbench.trainers.build import make_trainer
@@ -160,7 +160,7 @@ def test_make_trainer_builds_each_kind(tmp_path):
 @pytest.mark.slow
 def test_partial_knowledge_from_a_short_sarsa_run(tmp_path):
     save_oracle(tmp_path / "mountain_car-rl-library", mc_like_oracle(), {"method": "test"})
-    from tamerbench.run import sarsa_q_table
+    from tamerbench.engine.loop import sarsa_q_table
 
     p = TrainerParams(preset="novice", partial_episodes=3)
     kw = dict(oracle_dir=tmp_path, seed=1, sarsa_q=sarsa_q_table)

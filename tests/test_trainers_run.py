@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from tamerbench.run import run
+from tamerbench.engine.loop import run
 from tamerbench.spec import RunSpec, TrainerParams
 
 TAMER = RunSpec(task="mountain_car", technique="tamer", episodes=5, train_episodes=20)

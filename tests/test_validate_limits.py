@@ -8,8 +8,9 @@ from pathlib import Path
 
 import pytest
 
-from tamerbench import cli, spec, study
-from tamerbench.study import parse_study
+from tamerbench import cli, spec
+from tamerbench.harness import study
+from tamerbench.harness.study import parse_study
 
 HEAD = '[study]\nname = "big"\nseed = 1\nruns = {runs}\nepisodes = {episodes}\n'
 BODY = '\n[defaults]\nmax_steps = {max_steps}\n\n[[grid]]\nbeta = [0.5, 1.0]\n'

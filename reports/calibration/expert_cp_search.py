@@ -33,7 +33,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from tamerbench import calibration as cal
-from tamerbench.atomic import atomic_write
+from tamerbench.base.atomic import atomic_write
 from tamerbench.spec import TrainerParams
 
 GRID = {"mistake": (0.05, 0.0), "drop_negative": (0.2, 0.0), "min_gap": (0.3, 0.2),

@@ -41,8 +41,8 @@ from typing import Any
 
 import numpy as np
 
-from tamerbench.atomic import atomic_write
-from tamerbench.errors import UserError
+from tamerbench.base.atomic import atomic_write
+from tamerbench.base.errors import UserError
 
 DELAY_LO, DELAY_HI = 0.1, 2.5
 """Default candidate delays (seconds): a judgement rewards a step that started this long before."""
@@ -73,9 +73,9 @@ class SessionSteps:
 
 def session_steps(study_path: Path, tolerance: float = 0.0) -> SessionSteps:
     """Replay the session's study step by step; every step's time, training and oracle sign."""
-    from tamerbench import run as engine_api
+    from tamerbench.engine import loop as engine_api
+    from tamerbench.harness.study import load_study
     from tamerbench.oracles import load_oracle, oracle_q
-    from tamerbench.study import load_study
     from tamerbench.trainers.model import normalised_advantage
 
     study = load_study(study_path)

@@ -1,6 +1,6 @@
 """Presses in wall time onto the simulated clock.
 
-The learner's clock (:mod:`tamerbench.credit`) gives step ``k`` of the session the window
+The learner's clock (:mod:`tamerbench.engine.credit`) gives step ``k`` of the session the window
 ``[t_k, t_k + step_seconds)`` with ``t_k = k * step_seconds``; steps are counted over the
 whole session, across episodes, as the engine's clock counts them. The page shows step
 ``k`` (the state it starts in and the action taken) for ``wall_seconds`` of wall time,

@@ -8,7 +8,7 @@ import webbrowser
 from pathlib import Path
 from typing import Any
 
-from tamerbench.errors import UserError
+from tamerbench.base.errors import UserError
 from tamerbench.live.params import session_parameters
 from tamerbench.live.server import LiveServer
 from tamerbench.live.session import Config, Session, run_until_stopped

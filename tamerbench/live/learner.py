@@ -1,22 +1,22 @@
 """The engine's learner, stepped from Python with a person's presses.
 
-The session's run is prepared by :func:`tamerbench.run.prepare` from the session's spec
-(``trainer.preset = "replay"`` of the session's own log, empty when the session starts)
-and stepped with :func:`tamerbench.run.begin_episode` / :func:`tamerbench.run.step`: the
-compiled step the study loop runs, nothing else. The presses of step ``k``'s window
-(:mod:`tamerbench.live.clock`) are handed over with :func:`tamerbench.run.push_reward`
-just before step ``k`` is computed; the step queues them where a trainer emits, exactly as
-the replay trainer queues the events of ``[t_k, t_k + step_seconds)`` of the saved log
-when it is called during step ``k`` (one event and one press each, of that episode), and
-drops them if step ``k`` does not train, as the replay trainer skips such a window. So the
-saved study replays the session bit for bit.
+The session's run is prepared by :func:`tamerbench.engine.loop.prepare` from the session's spec
+(``trainer.preset = "replay"`` of the session's own log, empty when the session starts) and
+stepped with :func:`tamerbench.engine.loop.begin_episode` / :func:`tamerbench.engine.loop.step`:
+the compiled step the study loop runs, nothing else. The presses of step ``k``'s window
+(:mod:`tamerbench.live.clock`) are handed over with :func:`tamerbench.engine.loop.push_reward`
+just before step ``k`` is computed; the step queues them where a trainer emits, exactly as the
+replay trainer queues the events of ``[t_k, t_k + step_seconds)`` of the saved log when it is
+called during step ``k`` (one event and one press each, of that episode), and drops them if step
+``k`` does not train, as the replay trainer skips such a window. So the saved study replays the
+session bit for bit.
 
 Training is decided per step. Simultaneous mode trains a step when its episode is in the
 spec's window (``train_start .. train_start + train_episodes - 1``) and the page's
 start/stop control is on when the step is shown; a switch takes effect at the next step
 shown. Every change of the control, step by step, is kept (:attr:`LiveLearner.schedule`)
 and saved as the reward log's training rows (:mod:`tamerbench.trainers.replay`), which
-the replay applies at the same steps (:func:`tamerbench.run.default_training`).
+the replay applies at the same steps (:func:`tamerbench.engine.loop.default_training`).
 Sequential mode trains its phase-1 episodes; the control does not apply there.
 """
 
@@ -29,7 +29,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from tamerbench import run as engine_api
+from tamerbench.engine import loop as engine_api
 from tamerbench.live.clock import step_start
 from tamerbench.spec import RunSpec
 

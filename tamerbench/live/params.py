@@ -5,7 +5,7 @@ header (``name``, ``seed``, ``episodes``) and ``[defaults]`` (its ``[grid]`` and
 ``[[conditions]]`` are not used: a session is one run), then ``--set key=value``
 overrides (``study.episodes=30``, ``technique=control_sharing``, ``sarsa.alpha=0.1`` ...).
 The result is written out as a study text of one run and validated by
-:func:`tamerbench.study.parse_study`, so every key, type, range and cross-field rule is
+:func:`tamerbench.harness.study.parse_study`, so every key, type, range and cross-field rule is
 checked exactly as ``tamerbench validate`` checks it.
 
 The trainer is the person: the session text sets ``trainer.preset = "replay"`` and
@@ -23,9 +23,9 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from tamerbench.errors import UserError
+from tamerbench.base.errors import UserError
+from tamerbench.harness.study import Study, parse_study
 from tamerbench.spec import RunSpec
-from tamerbench.study import Study, parse_study
 
 LOG_NAME = "reward-log.csv"
 """The session's reward log (time mode), next to its study text in the results folder."""

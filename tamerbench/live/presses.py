@@ -21,7 +21,7 @@ from typing import IO, NamedTuple
 
 import numpy as np
 
-from tamerbench.atomic import atomic_write
+from tamerbench.base.atomic import atomic_write
 from tamerbench.trainers.core import LOG_COLUMNS, REPLAY_TIME
 from tamerbench.trainers.replay import write_log
 

@@ -13,7 +13,7 @@ What a session leaves in ``<out>/<name>/`` (docs/live.md):
 - ``reward-log.csv``, ``presses.csv``: the reward log (the presses on the clock and the
   training control's changes, step by step) and every press (:mod:`.presses`);
 - ``manifest.json``, ``params.parquet`` and ``episodes/``: the results store of the completed
-  episodes (:mod:`tamerbench.results`), with the trainer's diagnostics columns;
+  episodes (:mod:`tamerbench.harness.results`), with the trainer's diagnostics columns;
 - ``hhat.model``: a linear Ĥ's weights after the last completed episode, a JSON array in
   the format of the original human models (``hhat.kind = "fixed"`` reads it);
 - ``session.json``: wall-clock facts of the session (start, end, step rates, how it ended,
@@ -36,15 +36,15 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from tamerbench import results
-from tamerbench.atomic import atomic_write
-from tamerbench.errors import UserError
+from tamerbench.base.atomic import atomic_write
+from tamerbench.base.errors import UserError
+from tamerbench.harness import results
+from tamerbench.harness.study import Study
 from tamerbench.live import params
 from tamerbench.live.broadcast import Broadcaster
 from tamerbench.live.clock import Window, press_time, step_start, window_end
 from tamerbench.live.learner import LiveLearner, Shown
 from tamerbench.live.presses import Press, PressLog
-from tamerbench.study import Study
 
 SESSION_FILE = "session.json"
 PRESSES_FILE = "presses.csv"

@@ -226,7 +226,7 @@ def parameter_columns(frame: pd.DataFrame) -> list[str]:
 
     The store's spec and parameter columns, e.g. ``beta``, ``cs``, ``trainer_mistake``.
     """
-    from tamerbench import results
+    from tamerbench.harness import results
     from tamerbench.spec import RunSpec
 
     names = {*results.SPEC_COLUMNS, *results.param_columns(RunSpec())} - set(IDENTITY)

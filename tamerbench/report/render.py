@@ -23,8 +23,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from tamerbench.atomic import atomic_write
-from tamerbench.errors import UserError
+from tamerbench.base.atomic import atomic_write
+from tamerbench.base.errors import UserError
 from tamerbench.report import claims, families, figures, findings, intervals, population, stats
 
 DESCRIPTORS = ("mode", "variant", "beta", "cs", "trainer", "train_start", "train_episodes")
@@ -636,7 +636,7 @@ def render(episodes: pd.DataFrame, manifest: Mapping[str, Any] | Sequence[Mappin
     ``manifest``: the study's manifest, or one per study when ``episodes`` holds several
     (column ``study``). ``end_window``: end-run window k (int, or task -> k; default 10 for
     mountain car, 5 for cart pole). ``seed`` seeds the display-only bootstraps.
-    ``warnings`` (from :func:`tamerbench.results.read`) open the report.
+    ``warnings`` (from :func:`tamerbench.harness.results.read`) open the report.
     """
     ctx = context(episodes, manifest, band, end_window, alpha, seed)
     doc = Doc()
@@ -682,14 +682,14 @@ def load_results(folders: Sequence[str | Path], skip_bad: bool = False
                  ) -> tuple[pd.DataFrame, list[dict[str, Any]], list[str]]:
     """The episode frame of several results folders, their manifests and the warnings.
 
-    Each folder is read and verified by :func:`tamerbench.results.read`; its warnings are
+    Each folder is read and verified by :func:`tamerbench.harness.results.read`; its warnings are
     prefixed with the folder when there are several.
 
     Raises:
         UserError: a folder without results files or episodes, a file that fails
             verification (unless ``skip_bad``), or two folders of one study.
     """
-    from tamerbench import results
+    from tamerbench.harness import results
 
     frames, manifests, warnings = [], [], []
     for src in map(Path, folders):

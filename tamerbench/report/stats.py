@@ -1,7 +1,7 @@
 """Pure statistics of a study: per-run metrics, interval estimates, tests and effect sizes.
 
 Data convention (restated in each docstring): the *episode frame* has one row per
-episode (the columns of ``tamerbench.results.load``; docs/cluster.md §The results
+episode (the columns of ``tamerbench.harness.results.load``; docs/cluster.md §The results
 store); the *run frame* has one row per run with the run's descriptors and one scalar
 per metric (``mean_reward``, ``end_reward``).
 The run is the unit of analysis (docs/report.md §What is computed). Array functions take

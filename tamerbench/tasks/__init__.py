@@ -17,7 +17,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from tamerbench._jit import kernel
+from tamerbench.base.jit import kernel
 from tamerbench.spec import TASKS, VARIANTS
 from tamerbench.tasks.cart_pole import CP_FORCE_NOISE, THETA_THRESHOLD, cp_reset, cp_step
 from tamerbench.tasks.mountain_car import mc_reset, mc_step

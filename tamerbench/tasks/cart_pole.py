@@ -30,7 +30,7 @@ import math
 
 import numpy as np
 
-from tamerbench._jit import kernel
+from tamerbench.base.jit import kernel
 
 GRAVITY = 9.8
 MASSCART = 1.0

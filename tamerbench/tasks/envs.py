@@ -1,6 +1,6 @@
 """gymnasium Env classes over the same compiled kernels as the engine, and their ids.
 
-Registered ids (by :func:`tamerbench.gym_ids.register_envs`, called by ``import tamerbench``):
+Registered ids (by :func:`tamerbench.base.gym_ids.register_envs`, called by ``import tamerbench``):
 
 - ``tamerbench/MountainCar-rllib-v0``, ``tamerbench/MountainCar-gym-v0``
 - ``tamerbench/CartPole-rllib-v0``, ``tamerbench/CartPole-gym-v0``

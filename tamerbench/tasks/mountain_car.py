@@ -27,7 +27,7 @@ import math
 
 import numpy as np
 
-from tamerbench._jit import kernel
+from tamerbench.base.jit import kernel
 
 MIN_POSITION = -1.2
 MAX_POSITION = 0.6

@@ -95,7 +95,7 @@ def make_trainer(params: TrainerParams, task: str, variant: str, *, step_seconds
         oracle_dir: Directory of the oracle artifacts.
         base: Directory against which a relative replay ``log`` path resolves.
         sarsa_q: The SARSA(lambda) learner behind partial knowledge (the run setup passes
-            ``tamerbench.run.sarsa_q_table``; required only for ``partial``).
+            ``tamerbench.engine.loop.sarsa_q_table``; required only for ``partial``).
 
     Raises:
         ValueError: Bad parameters or replay log; FileNotFoundError: missing oracle.

@@ -5,7 +5,7 @@
   between the totals at the episode's end and its start.
 * Credit accuracy: for an event delivered at ``t`` that judged the step started at
   ``t_judged``, the share of its credit that landed on that step
-  (:func:`tamerbench.credit.credit_share`, beside the credit model it reads).
+  (:func:`tamerbench.engine.credit.credit_share`, beside the credit model it reads).
 * Greedy agreement: the share of a fixed state sample (:func:`state_sample`) on which
   argmax Ĥ equals the oracle's greedy action (:func:`oracle_actions`, :func:`agreement`).
 """
@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from tamerbench._jit import kernel
+from tamerbench.base.jit import kernel
 from tamerbench.oracles import Oracle, oracle_q
 from tamerbench.tasks import task_info
 from tamerbench.trainers.core import S_ACTIVE, S_EVENTS, S_PRESSES, Trainer

@@ -3,7 +3,7 @@
 A trainer judges the step that starts at time ``t`` (its state, action and next state) and
 emits reward events ``(t_judged + true delay, h)``. Events wait in a time-ordered queue
 (:mod:`tamerbench.trainers.queue`, re-exported here) until the clock reaches them; the loop
-then hands them to credit assignment (:mod:`tamerbench.credit`). Every trainer kind is a
+then hands them to credit assignment (:mod:`tamerbench.engine.credit`). Every trainer kind is a
 :class:`~tamerbench.trainers.core.Trainer` with an integer code, so one compiled dispatch
 (:func:`trainer_emit`) serves them all:
 
@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from tamerbench._jit import kernel
+from tamerbench.base.jit import kernel
 from tamerbench.trainers.core import (
     P_BUDGET_PRESSES,
     P_BUDGET_SECONDS,

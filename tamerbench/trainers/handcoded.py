@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from tamerbench._jit import kernel
+from tamerbench.base.jit import kernel
 from tamerbench.trainers.core import N_PARAMS, P_BUDGET_PRESSES, P_BUDGET_SECONDS
 
 PRESET = "knox-handcoded"

@@ -12,7 +12,7 @@
 * ``partial``: Q of a SARSA(lambda) run (the task's default learner, technique ``sarsa``)
   stopped after ``partial_episodes`` episodes, evaluated on the oracle's grid — a trainer
   who knows the task only as well as a short-trained agent. The run itself is made by the
-  caller's ``sarsa_q`` (the run setup hands in ``tamerbench.run.sarsa_q_table``), so this
+  caller's ``sarsa_q`` (the run setup hands in ``tamerbench.engine.loop.sarsa_q_table``), so this
   package never imports the engine.
 
 Random numbers come from a generator of the trainer's knowledge seed only.
@@ -70,7 +70,7 @@ def grid_points(oracle: Oracle) -> np.ndarray:
 
 #: The learner behind partial knowledge: ``(task, variant, episodes, seed, points) -> Q``,
 #: Q of the task's default SARSA(lambda) after ``episodes`` episodes at every row of
-#: ``points`` ((n, n_actions)). The run setup passes :func:`tamerbench.run.sarsa_q_table`;
+#: ``points`` ((n, n_actions)). The run setup passes :func:`tamerbench.engine.loop.sarsa_q_table`;
 #: trainers never run the loop.
 SarsaQ = Callable[[str, str, int, int, np.ndarray], np.ndarray]
 
@@ -103,7 +103,7 @@ def build_knowledge(cfg: dict, task: str, variant: str, seed: np.random.SeedSequ
                             np.random.default_rng(seed))
     if sarsa_q is None:
         raise ValueError("trainer: partial knowledge needs the SARSA learner "
-                         "(make_trainer(..., sarsa_q=tamerbench.run.sarsa_q_table))")
+                         "(make_trainer(..., sarsa_q=tamerbench.engine.loop.sarsa_q_table))")
     run_seed = int(seed.generate_state(1)[0])
     return partial_oracle(oracle, task, variant, int(cfg["partial_episodes"]), run_seed,
                           sarsa_q)

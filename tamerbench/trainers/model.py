@@ -50,7 +50,7 @@ import math
 
 import numpy as np
 
-from tamerbench._jit import kernel
+from tamerbench.base.jit import kernel
 from tamerbench.oracles import oracle_q
 from tamerbench.trainers.core import (
     BOLTZMANN,

@@ -36,7 +36,7 @@ from typing import Any
 
 import numpy as np
 
-from tamerbench.ranges import Range
+from tamerbench.base.ranges import Range
 from tamerbench.spec import PRESETS as PRESET_NAMES
 
 POPULATION_KEY = 0x504F50

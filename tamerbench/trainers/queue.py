@@ -12,7 +12,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from tamerbench._jit import kernel
+from tamerbench.base.jit import kernel
 
 
 class EventQueue(NamedTuple):

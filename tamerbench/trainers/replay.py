@@ -16,7 +16,7 @@ session saw; either may be empty). ``kind = "training"`` rows are the session's
 start/stop training control: from global step ``step`` on (simulated time ``time``, the
 step's start), the control is on (``value = 1``) or off (``value = 0``); before the first
 such row it is on. :func:`load_schedule` returns them; the run applies them per step
-(:func:`tamerbench.run.prepare`).
+(:func:`tamerbench.engine.loop.prepare`).
 
 Values are finite non-zero numbers (one event each; +/-1 is one press). Time mode: the
 trainer emits, during the step ``[t, t + step_seconds)``, every event whose time falls in
@@ -35,7 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
-from tamerbench._jit import kernel
+from tamerbench.base.jit import kernel
 from tamerbench.trainers.core import (
     LOG_COLUMNS,
     P_BUDGET_PRESSES,

@@ -18,7 +18,8 @@ signal.signal(signal.SIGINT, signal.default_int_handler)
 
 import fake_run  # noqa: E402
 
-from tamerbench import cli, execute  # noqa: E402
+from tamerbench import cli  # noqa: E402
+from tamerbench.harness import execute  # noqa: E402
 
 name, log, args = sys.argv[1], sys.argv[2], sys.argv[3:]
 fns = {"fake": lambda: fake_run.fake_run, "counted": lambda: fake_run.Counted(log),

@@ -1,4 +1,4 @@
-"""Deterministic stand-ins for tamerbench.run.run, for execution tests only.
+"""Deterministic stand-ins for tamerbench.engine.loop.run, for execution tests only.
 
 Every number derives from the spec alone (its SeedSequence and parameters), so results must be
 identical on every backend and worker count.

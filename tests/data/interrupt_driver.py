@@ -16,8 +16,8 @@ signal.signal(signal.SIGINT, signal.default_int_handler)
 import fake_run  # noqa: E402
 import ray.cloudpickle  # noqa: E402
 
-from tamerbench.execute import run_study  # noqa: E402
-from tamerbench.study import load_study  # noqa: E402
+from tamerbench.harness.execute import run_study  # noqa: E402
+from tamerbench.harness.study import load_study  # noqa: E402
 
 ray.cloudpickle.register_pickle_by_value(fake_run)
 

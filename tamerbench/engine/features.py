@@ -25,7 +25,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from tamerbench._jit import kernel
+from tamerbench.base.jit import kernel
 
 
 class RBF(NamedTuple):

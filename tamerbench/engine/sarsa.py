@@ -23,7 +23,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from tamerbench._jit import kernel, runtime
+from tamerbench.base.jit import kernel, runtime
 
 REPLACING = 0
 ACCUMULATING = 1

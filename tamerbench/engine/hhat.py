@@ -4,7 +4,7 @@ TAMER learns H-hat by supervised regression on the labelled samples that credit
 assignment produces, and the TAMER-only policy is argmax_a H-hat(s, a). Three kinds,
 selected by an integer code so that compiled code can branch on them:
 
-* ``LINEAR``: a linear model of the RBF state-action features of :mod:`tamerbench.features`
+* ``LINEAR``: a linear model of the RBF state-action features of :mod:`tamerbench.engine.features`
   (one block of ``rbf.block`` weights per action, bias last), trained by incremental
   gradient descent on squared error; the original code's learning rate 0.001 and initial weights 0.
   This is the representation of the original mountain-car models (paper §3).
@@ -30,8 +30,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from tamerbench._jit import kernel
-from tamerbench.features import RBF, sa_value, sa_values
+from tamerbench.base.jit import kernel
+from tamerbench.engine.features import RBF, sa_value, sa_values
 from tamerbench.spec import HHAT_KINDS
 
 NONE = 0
@@ -84,7 +84,7 @@ def load_weights(path: str | Path, expected_len: int, max_bytes: int | None = No
     """Read a frozen H-hat weight vector: a flat JSON array of ``expected_len`` numbers.
 
     The format of the original human models (3 actions x (1600 RBF weights + 1 bias) =
-    4803 floats for mountain car, in the layout of :mod:`tamerbench.features`).
+    4803 floats for mountain car, in the layout of :mod:`tamerbench.engine.features`).
 
     Raises:
         ValueError: One line naming ``path`` and what was expected, if the file is missing

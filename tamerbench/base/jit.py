@@ -27,7 +27,7 @@ some of numpy's random generators) is therefore compiled with :func:`runtime`, w
 it on explicitly; such a function must not return an array to a kernel.
 
 Under ``NUMBA_DISABLE_JIT=1`` both decorators return the plain Python function. Importing
-this module points numba's cache at the package's folder (:mod:`tamerbench._numba_cache`):
+this module points numba's cache at the package's folder (:mod:`tamerbench.base.numba_cache`):
 every module with compiled code imports it before defining any.
 """
 
@@ -37,7 +37,7 @@ import types
 from collections.abc import Callable
 from typing import Any
 
-from tamerbench import _numba_cache
+from tamerbench.base import numba_cache as _numba_cache
 
 _numba_cache.configure()  # before any compiled function is defined
 

@@ -26,8 +26,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from tamerbench._jit import kernel, runtime
-from tamerbench.sarsa import argmax_ties, egreedy
+from tamerbench.base.jit import kernel, runtime
+from tamerbench.engine.sarsa import argmax_ties, egreedy
 from tamerbench.spec import TECHNIQUES
 
 TECHNIQUE_CODES: dict[str, int] = {n: i for i, n in enumerate(TECHNIQUES)}
@@ -66,7 +66,7 @@ def select_action(tech: int, q: np.ndarray, h: np.ndarray, beta: float, epsilon:
     sarsa, reward_shaping: epsilon-greedy on Q; q_augmentation, action_biasing:
     epsilon-greedy on Q + beta * H (written into ``scratch``, at least ``len(q)`` long);
     control_sharing: see :func:`_control_sharing`; tamer: greedy on H. Ties follow
-    :func:`tamerbench.sarsa.argmax_ties`. One beta for every action; the loop calls
+    :func:`tamerbench.engine.sarsa.argmax_ties`. One beta for every action; the loop calls
     :func:`select_action_betas`.
     """
     betas = np.full(q.shape[0], beta)
@@ -156,7 +156,7 @@ def elig_beta(el: Eligibility, idx: np.ndarray, val: np.ndarray, k: int, cs: flo
 
     f_n: the original code min-max normalises each feature over its *possible* values
     (RBF: min 0, max 1; the constant bias has min = max and maps to 0), so for the RBF
-    values of :func:`tamerbench.features.rbf_active` f_n = f on the active set and 0
+    values of :func:`tamerbench.engine.features.rbf_active` f_n = f on the active set and 0
     elsewhere; pass no bias. beta is invariant to rescaling f_n, so f / max(f) gives the
     same beta (but not the same trace growth in :func:`elig_train`). Returns 0 when no
     feature is active; always within [0, c_s] for c_s >= 0.

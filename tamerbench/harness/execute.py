@@ -2,7 +2,7 @@
 
 Runs are independent and seeded by their spec only, so results are identical on either
 backend and any number of workers. One driver writes a results folder at a time (it holds
-the folder's lock, :class:`tamerbench.results.Lock`). It verifies the files already there
+the folder's lock, :class:`tamerbench.harness.results.Lock`). It verifies the files already there
 (a bad one is moved to ``set-aside/`` and its runs are run again), then writes finished runs
 in part files of a few seconds of results each, atomically; a run held by a verified file
 is never redone, so ``resume`` (after Ctrl-C, a failure, a full disk or a lost node) runs
@@ -40,11 +40,11 @@ from typing import Any
 
 import numpy as np
 
-from tamerbench import results
-from tamerbench.errors import UserError
-from tamerbench.progress import Progress
+from tamerbench.base.errors import UserError
+from tamerbench.harness import results
+from tamerbench.harness.progress import Progress
+from tamerbench.harness.study import STEPS_PER_SECOND, Study, load_study, max_env_steps
 from tamerbench.spec import RunSpec
-from tamerbench.study import STEPS_PER_SECOND, Study, load_study, max_env_steps
 
 RunFn = Callable[[RunSpec], dict[str, np.ndarray]]
 Outcome = tuple[str, dict[str, np.ndarray] | None, str | None]
@@ -81,8 +81,8 @@ class RunError(Exception):
 # --- work in a worker (or in the serial child) -------------------------------------------------
 
 def default_run_fn() -> RunFn:
-    """:func:`tamerbench.run.run`, imported when first needed."""
-    from tamerbench.run import run
+    """:func:`tamerbench.engine.loop.run`, imported when first needed."""
+    from tamerbench.engine.loop import run
 
     return run
 
@@ -107,8 +107,8 @@ def batches(specs: Sequence[RunSpec], slots: int, task_seconds: float = TASK_SEC
             speed: float | None = None) -> list[list[RunSpec]]:
     """Group runs, in order, into tasks of about ``task_seconds`` of estimated work.
 
-    Cost is estimated as :func:`~tamerbench.study.max_env_steps` / ``speed``, by default
-    the run's task's measured speed (:data:`tamerbench.study.STEPS_PER_SECOND`). A task
+    Cost is estimated as :func:`~tamerbench.harness.study.max_env_steps` / ``speed``, by default
+    the run's task's measured speed (:data:`tamerbench.harness.study.STEPS_PER_SECOND`). A task
     holds at most ``len(specs) / (TASKS_PER_SLOT * slots)`` runs, so small studies still
     spread over every slot.
     """
@@ -189,7 +189,7 @@ def _child_main(read_fd: int, write_fd: int) -> None:
         return
 
 
-CHILD = ("import sys; from tamerbench.execute import _child_main; "
+CHILD = ("import sys; from tamerbench.harness.execute import _child_main; "
          "_child_main(*map(int, sys.argv[1:]))")
 
 
@@ -732,14 +732,14 @@ def run_study(study: Study, out_root: str | Path = "results", backend: str = "ra
     """Run every run of ``study`` that has no verified result yet; return the results folder.
 
     Args:
-        study: A loaded study (:func:`tamerbench.study.load_study`).
+        study: A loaded study (:func:`tamerbench.harness.study.load_study`).
         out_root: Results root; the study's folder is ``out_root/<study name>``.
         backend: ``"ray"`` or ``"serial"`` (a child process).
         workers: Ray slots: CPUs of a local instance, or at most this many tasks at once on
             a cluster. Default: all CPUs.
         address: Ray cluster address (default: ``$RAY_ADDRESS``, else a local instance).
         resume: Allow a folder that already holds some runs of this study; run the rest.
-        run_fn: The run function (default :func:`tamerbench.run.run`); it must be picklable.
+        run_fn: The run function (default :func:`tamerbench.engine.loop.run`); it must be picklable.
         progress: Report progress on stderr.
 
     Raises:
@@ -805,7 +805,7 @@ def _execute(pending: list[Item], sink: _Sink, backend: str, run_fn: RunFn | Non
             _run_serial(pending, sink, run_fn)
         else:
             if run_fn is None:  # compile once here; the workers then load numba's cache
-                from tamerbench.run import warm_cache
+                from tamerbench.engine.loop import warm_cache
 
                 warm_cache(s for _, s in pending)
             groups = _groups(_costs(s for _, s in pending), slots, TASK_SECONDS)

@@ -16,13 +16,24 @@ import hashlib
 import os
 from pathlib import Path
 
-PACKAGE = Path(__file__).resolve().parent
+PACKAGE = Path(__file__).resolve().parents[1]
 
 #: Package files and folders (relative paths) that compiled code never reads; the test
 #: ``test_uncompiled_modules_hold_no_compiled_code`` checks that none of them uses numba.
-UNCOMPILED = ("report", "cli.py", "study.py", "results.py", "execute.py", "progress.py",
-              "bench.py", "atomic.py", "gym_ids.py", "trainers/__init__.py",
-              "trainers/presets.py", "trainers/population.py", "calibration.py", "live")
+UNCOMPILED = (
+    "report",
+    "cli.py",
+    "results.py",
+    "bench.py",
+    "base/atomic.py",
+    "base/gym_ids.py",
+    "trainers/__init__.py",
+    "trainers/presets.py",
+    "trainers/population.py",
+    "calibration.py",
+    "live",
+    "harness",
+)
 
 
 def _seen_by_compiled_code(rel: str) -> bool:

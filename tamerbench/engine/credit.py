@@ -37,7 +37,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from tamerbench._jit import kernel
+from tamerbench.base.jit import kernel
 from tamerbench.spec import CreditParams
 
 UNIFORM = 0

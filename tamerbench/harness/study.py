@@ -14,7 +14,7 @@ A study file (TOML) is the whole specification of an experiment:
 The schema is :mod:`tamerbench.spec`: the settable keys, their types, allowed values,
 defaults and meanings are read from the field declarations there. Every key, every
 cross-field rule, every weight file and replay log is checked before anything runs; a
-mistake raises :class:`~tamerbench.errors.UserError` whose one-line message names the
+mistake raises :class:`~tamerbench.base.errors.UserError` whose one-line message names the
 file, the key path and what is allowed. Validation never builds every run: a study holds
 one RunSpec per condition and counts replicates.
 """
@@ -37,8 +37,8 @@ from pathlib import Path
 from typing import Any, NamedTuple
 
 from tamerbench import spec as specs
-from tamerbench.errors import UserError
-from tamerbench.ranges import INT64_MAX, INT64_MIN, Range
+from tamerbench.base.errors import UserError
+from tamerbench.base.ranges import INT64_MAX, INT64_MIN, Range
 from tamerbench.spec import ParamError, RunSpec, TrainerParams, max_env_steps, param, resolve
 from tamerbench.trainers import population as pop
 
@@ -609,7 +609,7 @@ def _file(name: str, where: str, base: Path, what: str) -> str:
 @functools.lru_cache(maxsize=64)
 def _weights_ok(path: str, mtime_ns: int, expected: int) -> str | None:
     """Why a weight file is unusable (``None``: it is fine); checked once per file version."""
-    from tamerbench.hhat import load_weights
+    from tamerbench.engine.hhat import load_weights
 
     limit = MAX_WEIGHT_BYTES_PER_NUMBER * expected + 65536
     try:
@@ -621,7 +621,7 @@ def _weights_ok(path: str, mtime_ns: int, expected: int) -> str | None:
 
 def _check_weights(path: str, spec: RunSpec, where: str) -> None:
     """A fixed Ĥ's weight file: bounded size, a flat JSON array of the grid's length."""
-    from tamerbench.features import make_rbf
+    from tamerbench.engine.features import make_rbf
     from tamerbench.tasks import task_info
 
     info = task_info(spec.task)
