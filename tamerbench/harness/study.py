@@ -776,9 +776,3 @@ def _population_lines(study: Study) -> list[str]:
         lines.append(f"trainer population of {which}; replicate r of each meets the same trainer:")
         lines += [f"  {line}" for line in pop.describe(population)]
     return lines
-
-
-def cli_validate(args: Any) -> int:
-    """``tamerbench validate STUDY``: print the expanded study; write nothing."""
-    print(describe(load_study(args.study)))
-    return 0
