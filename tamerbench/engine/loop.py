@@ -967,12 +967,11 @@ def prepare(spec: RunSpec, *, live: bool = False) -> Engine:
 
     ``live = True`` prepares the run for :func:`step` with reward events pushed from
     Python (:func:`push_reward`): credit assignment runs even without a simulated trainer,
-    and a k-NN Ĥ has room for a sample from every step. Raises
-    :class:`~tamerbench.spec.ParamError` when the resolved spec breaks a cross-field rule
-    (the rules ``validate`` applies to study files).
+    and a k-NN Ĥ has room for a sample from every step. The spec's rules are not checked
+    here (``validate`` checks study files; call :meth:`~tamerbench.spec.RunSpec.check` on a
+    spec built by hand): a benchmark may run a training window longer than its episodes.
     """
     spec = resolve(spec)
-    spec.check()
     cfg = _loop_config(spec, live)
     rbf = q_grid(spec)
     rbf_h = _grid(spec, spec.hhat.rbf_per_dim, spec.hhat.rel_width, HHAT_BIAS,
