@@ -12,7 +12,17 @@ window.live = live;  // for tests and the curious
 
 // --- commands ----------------------------------------------------------------------------
 
-async function send(msg) {
+// Commands go out one at a time, in the order they were made: two presses in flight at
+// once could reach the server (and the reward log) in the other order.
+let outbox = Promise.resolve();
+
+function send(msg) {
+  const reply = outbox.then(() => post(msg));
+  outbox = reply.catch(() => null);
+  return reply;
+}
+
+async function post(msg) {
   try {
     const res = await fetch(`/api?token=${encodeURIComponent(token)}`, {
       method: "POST", headers: { "Content-Type": "application/json" },
