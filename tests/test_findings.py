@@ -281,3 +281,12 @@ def test_findings_section_is_written() -> None:
 def test_a_study_on_which_no_finding_is_measurable_gives_no_contrast_table():
     """A study none of whose findings can be measured (e.g. a cause study) must still report."""
     assert F.component_table(pd.DataFrame()).empty
+
+
+def test_findings_row_names_each_flag_once() -> None:
+    """A flag shared by several contrasts of a finding (the same unbracketed β) appears once."""
+    runs, episodes = paper_like()
+    table = F.verdicts(runs, 0.05, episodes).set_index("finding")
+    rests = table.loc[1, "rests_on"]
+    flag = "control_sharing (H1): best beta 1 at the edge of the tested range"
+    assert rests.count(flag) == 1

@@ -573,9 +573,9 @@ def _rests_on(sc: pd.DataFrame) -> str:
         parts.append("Ĥ " + ", ".join(srcs))
     chosen = sorted({c for c in pd.concat([sc["condition_a"], sc["condition_b"]]).dropna()})
     parts.append("conditions " + ", ".join(chosen))
-    notes = sorted({n for n in sc["notes"].dropna() if n})
+    notes = sorted({n for cell in sc["notes"].dropna() for n in cell.split("; ") if n})
     if notes:
-        parts.append("flags: " + " | ".join(notes))
+        parts.append("flags: " + "; ".join(notes))
     return "; ".join(parts)
 
 
