@@ -23,6 +23,9 @@ def _add_run(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--address", default=None,
                    help="Ray cluster address (default: $RAY_ADDRESS, else local)")
     p.add_argument("--resume", action="store_true", help="run only the runs that are missing")
+    p.add_argument("--extend", action="store_true",
+                   help="as --resume, for a folder of an earlier text of the study whose runs "
+                        "this text all contains (a widened grid): keep them, run the new ones")
     p.set_defaults(handler="tamerbench.harness.execute:cli_run")
 
 

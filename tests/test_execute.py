@@ -125,6 +125,38 @@ def test_serial_runs_everything_once_and_resume_does_nothing(tmp_path):
         run_study(study, tmp_path / "out", backend="serial", run_fn=again)
 
 
+def test_extend_keeps_the_runs_a_widened_study_still_contains(tmp_path):
+    """A grid widened by one alpha: --extend runs only the 8 new runs; the folder then equals
+    a fresh run of the new text, and the earlier text is kept in the manifest."""
+    path, out = study_file(tmp_path), tmp_path / "out"
+    first = load_study(path)
+    root = run_study(first, out, backend="serial", run_fn=fake, progress=False)
+    wider = STUDY.format(runs=4).replace('[0.1, 0.2]', '[0.1, 0.2, 0.3]')
+    path.write_text(wider)
+    with pytest.raises(UserError, match="different study text.*--extend"):
+        run_study(load_study(path), out, backend="serial", resume=True, run_fn=fake,
+                  progress=False)
+    count = counted(tmp_path)
+    run_study(load_study(path), out, backend="serial", extend=True, run_fn=count,
+              progress=False)
+    new = {s.run_id for s in load_study(path).specs} - {s.run_id for s in first.specs}
+    assert sorted(fake_run.calls(count.log)) == sorted(new) and len(new) == 8
+    m = results.load_manifest(root)
+    assert m["study_hash"] == load_study(path).hash and m["study_text"] == wider
+    assert m["extended"][0]["from_study_hash"] == first.hash and m["status"] == "complete"
+    assert not (root / "set-aside").exists()  # the earlier params are replaced, not suspect
+    assert_same_runs(results.load(root), serial_reference(tmp_path, path))
+
+
+def test_extend_refuses_a_text_that_drops_or_changes_held_runs(tmp_path):
+    path, out = study_file(tmp_path), tmp_path / "out"
+    root = run_study(load_study(path), out, backend="serial", run_fn=fake, progress=False)
+    before = mtimes(root)
+    path.write_text(STUDY.format(runs=4).replace("seed = 11", "seed = 12"))
+    code = cli.main(run_args(path, out, "--extend"))
+    assert code == 2 and mtimes(root) == before
+
+
 def test_ctrl_c_in_a_long_serial_run_exits_130_with_whole_files(tmp_path):
     """The run never returns (it loops in C); SIGINT must still stop the study at once."""
     path, out = study_file(tmp_path), tmp_path / "out"

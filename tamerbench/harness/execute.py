@@ -728,7 +728,7 @@ def _prepare(store: results.Store, progress: bool) -> tuple[list[Item], dict[str
 
 def run_study(study: Study, out_root: str | Path = "results", backend: str = "ray",
               workers: int | None = None, address: str | None = None, resume: bool = False,
-              run_fn: RunFn | None = None, progress: bool = True) -> Path:
+              run_fn: RunFn | None = None, progress: bool = True, extend: bool = False) -> Path:
     """Run every run of ``study`` that has no verified result yet; return the results folder.
 
     Args:
@@ -739,6 +739,8 @@ def run_study(study: Study, out_root: str | Path = "results", backend: str = "ra
             a cluster. Default: all CPUs.
         address: Ray cluster address (default: ``$RAY_ADDRESS``, else a local instance).
         resume: Allow a folder that already holds some runs of this study; run the rest.
+        extend: As ``resume``, and accept a folder of an earlier text of the study whose runs
+            this text all contains (:func:`tamerbench.harness.results.open_store`).
         run_fn: The run function (default :func:`tamerbench.engine.loop.run`); it must be picklable.
         progress: Report progress on stderr.
 
@@ -755,7 +757,7 @@ def run_study(study: Study, out_root: str | Path = "results", backend: str = "ra
     address = (address or os.environ.get("RAY_ADDRESS") or None) if backend == "ray" else None
     if address:
         check_head(address)
-    store = results.open_store(study, out_root, resume=resume)
+    store = results.open_store(study, out_root, resume=resume, extend=extend)
     store.acquire()
     try:
         pending, noted = _prepare(store, progress)
@@ -851,7 +853,8 @@ def cli_run(args: Any) -> int:
     study = load_study(args.study)
     try:
         root = run_study(study, args.out, backend=args.backend, workers=args.workers,
-                         address=args.address, resume=args.resume)
+                         address=args.address, resume=args.resume,
+                         extend=getattr(args, "extend", False))
     except StudyFailed as exc:
         print(exc.failures[0]["error"], file=sys.stderr)
         print(f"tamerbench run: {exc}", file=sys.stderr)

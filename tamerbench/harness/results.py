@@ -637,6 +637,7 @@ class Store:
     run_ids: list[str]
     manifest: dict[str, Any] = field(default_factory=dict)
     lock: Lock | None = None
+    extend_from: str | None = None
     done: set[str] = field(default_factory=set)
     _buffer: list[tuple[str, dict[str, Any]]] = field(default_factory=list)
     _held: set[str] = field(default_factory=set)
@@ -654,6 +655,22 @@ class Store:
         self.lock.acquire()
         if (self.root / MANIFEST).is_file():
             self.manifest = _read_manifest(self.root)
+        if self.extend_from is not None:
+            self._extend()
+
+    def _extend(self) -> None:
+        """Give the manifest this study's text, keeping the earlier one (see open_store)."""
+        m = self.manifest
+        if m.get("study_hash") != self.extend_from:
+            raise UserError(f"{self.root}: its manifest changed while it was being opened; "
+                            "run again")
+        m.setdefault("extended", []).append({
+            "at": now(), "from_study_hash": m["study_hash"], "from_study_text": m.get("study_text"),
+            "from_runs": m.get("runs")})
+        m.update(study=self.study.name, description=self.study.description,
+                 study_file=str(self.study.path) if self.study.path else None,
+                 study_hash=self.study.hash, study_text=self.study.text,
+                 runs=len(self.run_ids), run_ids=list(self.run_ids))
 
     def release(self) -> None:
         """Drop the lock."""
@@ -706,8 +723,9 @@ class Store:
         """Write params.parquet unless a verified one is there (a bad one is set aside)."""
         if isinstance(verify_params(self.root, self.run_ids), pa.Table):
             return []
+        # an extended study's params are the earlier text's: replaced, not suspect
         moved = set_aside(self.root, [Bad(self.root / PARAMS, "fails verification")]) \
-            if (self.root / PARAMS).exists() else []
+            if (self.root / PARAMS).exists() and self.extend_from is None else []
         _write_table(self.root / PARAMS, params_table(self.study.specs, self.run_ids))
         return moved
 
@@ -768,29 +786,46 @@ class Store:
         _write_json(self.root / MANIFEST, m)
 
 
-def open_store(study: Study, out_root: str | Path, resume: bool = False) -> Store:
+def open_store(study: Study, out_root: str | Path, resume: bool = False,
+               extend: bool = False) -> Store:
     """The study's results folder, checked but not yet written or locked.
 
+    ``extend`` (implies ``resume``) accepts a folder written by an earlier text of the study
+    when every run it holds is a run of this text (same run id, hence the same computation:
+    a grid widened, a condition added): the manifest then takes this text, its earlier text
+    is kept under ``extended``, and only the new runs are run.
+
     Raises:
-        UserError: the folder holds results of a different study text, run files without a
-            manifest, or runs of this study while ``resume`` is false.
+        UserError: the folder holds results of a different study text (without ``extend``,
+            or with runs this text does not contain), run files without a manifest, or runs
+            of this study while ``resume`` is false.
     """
     root = Path(out_root) / study.name
     if root.exists() and not root.is_dir():
         raise UserError(f"{root} exists and is not a folder")
     manifest = _read_manifest(root) if (root / MANIFEST).exists() else {}
     files = run_files(root)
+    ids = [s.run_id for s in study.specs]
     if manifest and manifest.get("study_hash") != study.hash:
-        raise UserError(f"{root} holds results of a different study text (sha256 "
-                        f"{str(manifest.get('study_hash'))[:12]}, this file {study.hash[:12]}); "
-                        "rename the study or choose another --out; nothing was overwritten")
+        if not extend:
+            raise UserError(
+                f"{root} holds results of a different study text (sha256 "
+                f"{str(manifest.get('study_hash'))[:12]}, this file {study.hash[:12]}); "
+                "rename the study, choose another --out, or pass --extend if this text still "
+                "contains every run held there; nothing was overwritten")
+        foreign = sorted(inspect(root).done - set(ids))
+        if foreign:
+            raise UserError(
+                f"{root}: --extend needs every run held there in this study, but "
+                f"{len(foreign)} of them are not (e.g. run {foreign[0]}: a changed seed, "
+                "count or parameter changes run ids); nothing was overwritten")
+        return Store(root, study, ids, manifest, extend_from=str(manifest["study_hash"]))
     if files and not manifest:
         raise UserError(f"{root} holds run files but no {MANIFEST}; refusing to mix results")
-    ids = [s.run_id for s in study.specs]
     if manifest and manifest["run_ids"] != ids:
         raise UserError(f"{root}: its manifest plans other runs than this study expands to "
                         "(same text, other package version?); use another --out")
-    if files and not resume:
+    if files and not (resume or extend):
         raise UserError(f"{root} already holds results of this study ({len(files)} files); "
                         "pass --resume to run only the missing runs")
     return Store(root, study, ids, manifest)
