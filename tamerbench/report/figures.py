@@ -19,6 +19,7 @@ import numpy as np
 import pandas as pd
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.collections import LineCollection
 from matplotlib.figure import Figure
 from matplotlib.patches import Patch
 
@@ -32,7 +33,10 @@ TAMER_STYLES = (dict(color="0.45", ls=":", lw=1.6), dict(color="0.6", ls="-.", l
 ZOOM_EPISODES = {"mountain_car": 75, "cart_pole": 30}
 """Episodes of the early-episode panel, as in the paper's Fig. 1 (75) and Fig. 2 (30)."""
 FONT = {"font.size": 8.5, "axes.titlesize": 9, "axes.labelsize": 8.5, "legend.fontsize": 7.5,
-        "xtick.labelsize": 7.5, "ytick.labelsize": 7.5}
+        "xtick.labelsize": 7.5, "ytick.labelsize": 7.5,
+        # Titles sit at the top of their axes (nothing is drawn above an axes): a fixed
+        # position spares matplotlib measuring every tick label to place each title.
+        "axes.titley": 1.0}
 #: seaborn's "whitegrid" style, written out so that drawing a report does not import seaborn
 #: (its import is slower than drawing most figures).
 WHITEGRID = {
@@ -90,8 +94,8 @@ class Curves:
     band_label: str = "95% CI"
 
 
-def _figure(width: float, height: float) -> Figure:
-    fig = Figure(figsize=(width, height), layout="constrained")
+def _figure(width: float, height: float, layout: str | None = "constrained") -> Figure:
+    fig = Figure(figsize=(width, height), layout=layout)
     FigureCanvasAgg(fig)
     return fig
 
@@ -140,38 +144,56 @@ def learning_curves(curves: Curves, title: str) -> Figure:
 
     Each panel has a full-run axis whose y range starts after the first ``zoom`` episodes
     (so they do not squash the rest) and, beside it, the first ``zoom`` episodes at full
-    scale. Training windows are shaded in their condition's colour.
+    scale. Training windows are shaded in their condition's colour. Panels sit two to a
+    row, each with its legend below it; the layout is computed in inches (fixed margins
+    sized for the tick labels, titles and legends), not by a layout engine.
     """
     n = len(curves.panels)
     pairs = 2 if n > 1 else 1
     rows = -(-n // pairs)
     per = 2 if curves.zoom else 1
-    fig = _figure((6.6 if per == 2 else 5.2) * pairs, 2.9 * rows + 0.4)
-    axes = _axes(fig, rows, per * pairs, width_ratios=([2, 1] if per == 2 else [1]) * pairs)
+    entries = max(len(p.conditions) + any(c in curves.windows for c in p.conditions)
+                  for p in curves.panels)
+    legend_h = -(-entries // 2) * 0.15
+    ax_h, below, top = 1.9, 0.45, 0.55  # axes height; ticks + xlabel below it; titles above
+    row_h = ax_h + below + legend_h + 0.35
+    pair_w = 6.6 if per == 2 else 5.2
+    width, height = pair_w * pairs, top + rows * row_h - 0.25
+    fig = _figure(width, height, layout=None)
+    lines = _by_condition(curves.summary)
+    left, gap, right = 0.62, 0.45, 0.12
+    main_w = (pair_w - left - right - (gap if per == 2 else 0)) * (2 / 3 if per == 2 else 1)
+    zoom_w = pair_w - left - right - gap - main_w
     for i, panel in enumerate(curves.panels):
         r, c = divmod(i, pairs)
-        _curve_panel(axes[r, per * c], curves, panel, zoom_out=per == 2)
+        y = height - top - r * row_h - ax_h
+        x = c * pair_w + left
+        ax = fig.add_axes((x / width, y / height, main_w / width, ax_h / height))
+        _curve_panel(ax, curves, panel, lines, zoom_out=per == 2, legend_at=-below / ax_h)
         if per == 2:
-            _curve_panel(axes[r, per * c + 1], curves, panel, last=curves.zoom)
-    for ax in axes.ravel()[per * n:]:
-        ax.set_visible(False)
-    fig.suptitle(title, fontsize=10)
+            zx = x + main_w + gap
+            _curve_panel(fig.add_axes((zx / width, y / height, zoom_w / width, ax_h / height)),
+                         curves, panel, lines, last=curves.zoom)
+    fig.suptitle(title, fontsize=10, y=1 - 0.08 / height, va="top")
     return fig
 
 
-def _curve_panel(ax: Axes, curves: Curves, panel: Panel, zoom_out: bool = False,
-                 last: int | None = None) -> None:
-    s = curves.summary[curves.summary["condition"].isin(panel.conditions)]
-    if last is not None:
-        s = s[s["episode"] <= last]
+def _curve_panel(ax: Axes, curves: Curves, panel: Panel, lines: Mapping[str, np.ndarray],
+                 zoom_out: bool = False, last: int | None = None,
+                 legend_at: float = -0.2) -> None:
+    later = []
     for cond in panel.conditions:
-        c = s[s["condition"] == cond]
+        c = lines.get(cond)
+        if c is None:
+            continue
+        if last is not None:
+            c = c[:, c[0] <= last]
+        later.append(c[1, c[0] > curves.zoom])
         style = curves.styles[cond]
         tech = panel.title.split(",")[0]
         label = cond[len(tech) + 1:] if tech and cond.startswith(tech + " ") else cond
-        ax.plot(c["episode"], c["mean"], label=label, **style)
-        ax.fill_between(c["episode"], c["low"], c["high"], color=style["color"], alpha=0.15,
-                        lw=0)
+        ax.plot(c[0], c[1], label=label, **style)
+        ax.fill_between(c[0], c[2], c[3], color=style["color"], alpha=0.15, lw=0)
         if cond in curves.windows:
             lo, hi = curves.windows[cond]
             ax.axvspan(lo - 0.5, hi + 0.5, color=style["color"], alpha=0.12, lw=0)
@@ -180,23 +202,32 @@ def _curve_panel(ax: Axes, curves: Curves, panel: Panel, zoom_out: bool = False,
         return
     ax.set(title=panel.title, xlabel="episode", ylabel=f"reward (mean, band {curves.band_label})")
     if zoom_out and curves.zoom:
-        _ylim_after(ax, s, curves.zoom)
+        _ylim_after(ax, np.concatenate(later) if later else np.array([]))
     handles, labels = ax.get_legend_handles_labels()
     if any(c in curves.windows for c in panel.conditions):
         handles.append(Patch(color="0.6", alpha=0.3, lw=0))
         labels.append("shaded: training window")
-    ax.legend(handles, labels, loc="upper left", bbox_to_anchor=(0.0, -0.2), ncol=2,
-              frameon=False)
+    ax.legend(handles, labels, loc="upper left", bbox_to_anchor=(0.0, legend_at), ncol=2,
+              frameon=False, borderaxespad=0.0)
 
 
-def _ylim_after(ax: Axes, s: pd.DataFrame, first: int) -> None:
-    """Y range of the mean lines after episode ``first`` (with a margin)."""
-    later = s.loc[s["episode"] > first, "mean"]
-    if later.empty:
+def _ylim_after(ax: Axes, later: np.ndarray) -> None:
+    """Y range of the mean lines' values ``later`` (those after the zoomed episodes)."""
+    if not later.size:
         return
     lo, hi = float(later.min()), float(later.max())
     pad = max(0.15 * (hi - lo), 1.0)
     ax.set_ylim(lo - 2 * pad, hi + pad)
+
+
+def _by_condition(summary: pd.DataFrame) -> dict[str, np.ndarray]:
+    """Condition -> 4 x episodes array (episode, mean, low, high) of a curve summary."""
+    cond = summary["condition"].to_numpy()
+    data = summary[["episode", "mean", "low", "high"]].to_numpy(dtype=float).T
+    order = np.argsort(cond, kind="stable")
+    keys, starts = np.unique(cond[order], return_index=True)
+    ends = [*starts[1:], len(order)]
+    return {str(k): data[:, order[a:b]] for k, a, b in zip(keys, starts, ends, strict=True)}
 
 
 def _strip(ax: Axes, values: np.ndarray, at: float, offset: float, color: object,
@@ -207,6 +238,11 @@ def _strip(ax: Axes, values: np.ndarray, at: float, offset: float, color: object
     ax.scatter(x, y, s=6, color=color, alpha=0.45, lw=0)
 
 
+def _text_width(labels: Sequence[str], size: float = 7.5) -> float:
+    """About the width in inches of the longest of ``labels`` at font ``size`` (points)."""
+    return max((len(str(t)) for t in labels), default=0) * size * 0.55 / 72
+
+
 @_styled
 def scores(summary: pd.DataFrame, values: Mapping[tuple[str, str], np.ndarray],
            conditions: pd.DataFrame, title: str) -> Figure:
@@ -214,11 +250,17 @@ def scores(summary: pd.DataFrame, values: Mapping[tuple[str, str], np.ndarray],
 
     ``summary``: ``stats.summarize(runs, by=["condition"])`` with ``low``/``high`` already
     cut to the possible range by the caller; ``values``: (condition, metric) -> per-run values;
-    ``conditions``: condition and technique, in display order.
+    ``conditions``: condition and technique, in display order. The intervals, means and
+    runs of a panel are drawn as one collection each; the margins are computed in inches.
     """
     n = len(conditions)
-    fig = _figure(11.0, 0.24 * n + 1.3)
-    axes = _axes(fig, 1, len(METRICS))[0]
+    width, height = 11.0, 0.24 * n + 1.3
+    fig = _figure(width, height, layout=None)
+    left = min(_text_width(conditions["condition"]) + 0.25, 4.0)
+    top, bottom, gap = 0.45, 0.5, 0.25
+    ax_w = (width - left - 0.15 - gap) / len(METRICS)
+    axes = [fig.add_axes(((left + i * (ax_w + gap)) / width, bottom / height, ax_w / width,
+                          (height - top - bottom) / height)) for i in range(len(METRICS))]
     styles = line_styles(conditions)
     techs = [t for t in conditions["technique"].unique() if t not in ("sarsa", "tamer")]
     colors = dict(zip(techs, [COLORBLIND[i % len(COLORBLIND)] for i in range(len(techs))],
@@ -227,21 +269,27 @@ def scores(summary: pd.DataFrame, values: Mapping[tuple[str, str], np.ndarray],
         if tech in colors:  # one colour per technique: rows of a technique read as a group
             styles[cond]["color"] = colors[tech]
     rng = np.random.default_rng(0)  # jitter of the dots only
+    conds = list(conditions["condition"])
+    rgba = [mpl.colors.to_rgba(styles[c]["color"]) for c in conds]
     for ax, (metric, label) in zip(axes, METRICS.items(), strict=True):
-        s = summary[summary["metric"] == metric].set_index("condition")
-        for y, cond in enumerate(conditions["condition"]):
-            st = styles[cond]
-            row = s.loc[cond]
-            ax.plot([row["low"], row["high"]], [y, y], color=st["color"], lw=2.2,
-                    ls="-" if st["ls"] == "-" else (0, (2, 1)))
-            ax.plot(row["mean"], y, "o", color=st["color"], ms=4)
-            _strip(ax, values[(cond, metric)], y, 0.3, st["color"], vertical=False, rng=rng)
-        ax.set_yticks(range(n), labels=list(conditions["condition"]))
+        s = summary[summary["metric"] == metric].set_index("condition").loc[conds]
+        ax.add_collection(LineCollection(
+            [((lo, y), (hi, y)) for y, (lo, hi) in enumerate(zip(s["low"], s["high"],
+                                                                strict=True))],
+            colors=rgba, linewidths=2.2,
+            linestyles=["-" if styles[c]["ls"] == "-" else (0, (2, 1)) for c in conds]))
+        ax.scatter(s["mean"], range(n), s=16, c=rgba, lw=0, zorder=3)
+        runs = [np.asarray(values[(c, metric)], dtype=float) for c in conds]
+        ys = np.concatenate([y + 0.3 + rng.uniform(-0.12, 0.12, len(v)) * 0.6
+                             for y, v in enumerate(runs)]) if runs else np.array([])
+        ax.scatter(np.concatenate(runs) if runs else [], ys, s=6, lw=0, alpha=0.45,
+                   c=[rgba[i] for i, v in enumerate(runs) for _ in range(len(v))] or None)
+        ax.set_yticks(range(n), labels=conds)
         ax.set_ylim(n - 0.4, -0.6)
         ax.set(title=label, xlabel=f"{label} (mean and 95% CI; dots: runs)")
     for ax in axes[1:]:
         ax.tick_params(labelleft=False)
-    fig.suptitle(title, fontsize=10)
+    fig.suptitle(title, fontsize=10, y=1 - 0.06 / height, va="top")
     return fig
 
 
@@ -255,13 +303,24 @@ def sensitivity(summary: pd.DataFrame, values: Mapping[tuple, np.ndarray], param
     band. ``values``: (facet, series, param value, metric) -> per-run values, drawn beside
     each interval. Intervals are 95% CIs.
     """
-    fig = _figure(max(4.6 * len(facets), 6.0), 6.2)
-    axes = _axes(fig, len(METRICS), len(facets))
     swept = summary.groupby(["facet", "series"])[param].transform("nunique") > 1
     xs = np.unique(summary.loc[swept, param].dropna())
     log = len(xs) > 0 and xs.min() > 0 and xs.max() / xs.min() >= 10
     series = list(summary.loc[swept, "series"].unique())
     base = summary[~swept].drop_duplicates(["facet", "series"])
+    # Fixed margins in inches: two-line y labels left of every column, the legend right.
+    legend_w = _text_width([*series, *base["series"]]) + 0.5
+    left, gap, right, top, bottom, vgap = 0.85, 0.85, legend_w + 0.1, 0.55, 0.5, 0.75
+    col_w = max((max(4.6 * len(facets), 6.0) - left - right - gap * (len(facets) - 1))
+                / len(facets), 2.6)
+    width = left + right + col_w * len(facets) + gap * (len(facets) - 1)
+    height = 6.2
+    row_h = (height - top - bottom - vgap * (len(METRICS) - 1)) / len(METRICS)
+    fig = _figure(width, height, layout=None)
+    axes = np.array([[fig.add_axes(((left + j * (col_w + gap)) / width,
+                                    (height - top - row_h - i * (row_h + vgap)) / height,
+                                    col_w / width, row_h / height))
+                      for j in range(len(facets))] for i in range(len(METRICS))])
     rng = np.random.default_rng(0)
     for j, facet in enumerate(facets):
         fs = summary[summary["facet"] == facet]
@@ -284,7 +343,7 @@ def sensitivity(summary: pd.DataFrame, values: Mapping[tuple, np.ndarray], param
             _x_axis(ax, xs, log)
             if i == 0 and j == len(facets) - 1:
                 ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), frameon=False)
-    fig.suptitle(title, fontsize=10)
+    fig.suptitle(title, fontsize=10, y=1 - 0.08 / height, va="top")
     return fig
 
 
@@ -304,14 +363,18 @@ def _swept_line(ax: Axes, s: pd.DataFrame, param: str, name: str, style: Mapping
     err = np.vstack([s["mean"] - s["low"], s["high"] - s["mean"]])
     ax.errorbar(xd, s["mean"], yerr=err, marker="o", ms=3.5, capsize=2, label=name, **style)
     facet, metric = key
+    px, py = [], []  # every run of the series, drawn as one collection
     for xi, xv in zip(xd, x, strict=True):
         v = values.get((facet, name, xv, metric))
         if v is not None:
             at = np.log10(xi) if log else xi
             pos = at + (0.04 if log else 0.015 * (np.ptp(x) or 1.0))
             spread = rng.uniform(-0.5, 0.5, len(v)) * (0.03 if log else 0.01 * (np.ptp(x) or 1))
-            px = 10 ** (pos + spread) if log else pos + spread
-            ax.scatter(px, v, s=4, color=style["color"], alpha=0.3, lw=0)
+            px.append(10 ** (pos + spread) if log else pos + spread)
+            py.append(np.asarray(v, dtype=float))
+    if px:
+        ax.scatter(np.concatenate(px), np.concatenate(py), s=4, color=style["color"],
+                   alpha=0.3, lw=0)
 
 
 def _x_axis(ax: Axes, xs: np.ndarray, log: bool) -> None:

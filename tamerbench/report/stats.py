@@ -335,16 +335,23 @@ def a12_bootstrap(a: Sequence[float], b: Sequence[float], rng: np.random.Generat
     """A12 of ``n_resamples`` bootstrap resamples (runs resampled within each group).
 
     Vectorised: with W[i, j] = 1, 0.5 or 0 as a_i >, =, < b_j, a resample drawing run i
-    of ``a`` c_i times and run j of ``b`` d_j times has A12 = c W d / (n1 n2). The indices
-    are drawn from ``rng`` (a's block of n_resamples x n1, then b's).
+    of ``a`` c_i times and run j of ``b`` d_j times has A12 = c W d / (n1 n2). W d is read
+    off the cumulative counts of the resampled b runs in sorted order (the b draws below
+    a_i plus half those equal to it), so the cost is resamples x (n1 + n2) and every sum is
+    exact (integers and halves). The indices are drawn from ``rng`` (a's block of
+    n_resamples x n1, then b's).
     """
     a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
     n1, n2 = a.size, b.size
-    wins = (a[:, None] > b[None, :]) + 0.5 * (a[:, None] == b[None, :])
     ia = rng.integers(0, n1, size=(n_resamples, n1))
     ib = rng.integers(0, n2, size=(n_resamples, n2))
     ca, cb = _counts(ia, n1), _counts(ib, n2)
-    return ((ca @ wins) * cb).sum(axis=1) / (n1 * n2)
+    order = np.argsort(b, kind="stable")
+    cum = np.zeros((n_resamples, n2 + 1))
+    np.cumsum(cb[:, order], axis=1, out=cum[:, 1:])
+    below = cum[:, np.searchsorted(b[order], a, side="left")]
+    upto = cum[:, np.searchsorted(b[order], a, side="right")]
+    return (ca * (below + upto)).sum(axis=1) / (2 * n1 * n2)
 
 
 def _counts(idx: np.ndarray, n: int) -> np.ndarray:
