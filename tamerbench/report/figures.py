@@ -13,6 +13,7 @@ import functools
 import io
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import matplotlib as mpl
 import numpy as np
@@ -423,3 +424,66 @@ def to_png(fig: Figure, dpi: int = 100) -> bytes:
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=dpi)
     return buf.getvalue()
+
+
+@dataclass(frozen=True)
+class Drawing:
+    """A figure to draw later: ``draw(*args)`` makes it, :meth:`png` encodes it.
+
+    The arguments are data (summaries, per-run values) and every drawing function makes
+    its own jitter generator, so the PNG is the same wherever and whenever it is drawn.
+    """
+
+    draw: Callable[..., Figure]
+    args: tuple = ()
+
+    def png(self) -> bytes:
+        """The figure's PNG bytes."""
+        return to_png(self.draw(*self.args))
+
+
+def _draw(drawing: Drawing) -> bytes:
+    return drawing.png()
+
+
+class Painter:
+    """Draws :class:`Drawing` objects into PNG bytes, in ``workers`` processes beside this one.
+
+    Worker processes are forked (they inherit the imported modules, so they start at
+    once) and draw while the caller goes on computing; :meth:`finish` draws what no
+    worker has started yet in the caller itself, last submitted first, and returns every
+    PNG by key. With ``workers`` 0, or where fork is not available, drawings are drawn
+    when submitted.
+    """
+
+    def __init__(self, workers: int = 1) -> None:
+        import multiprocessing as mp
+
+        self._pool = None
+        self._jobs: list[tuple[str, Drawing, Any]] = []
+        self._done: dict[str, bytes] = {}
+        if workers > 0 and "fork" in mp.get_all_start_methods():
+            from concurrent.futures import ProcessPoolExecutor
+
+            self._pool = ProcessPoolExecutor(workers, mp_context=mp.get_context("fork"))
+
+    def submit(self, key: str, drawing: Drawing) -> None:
+        """Queue ``drawing`` under ``key`` (drawn now without workers)."""
+        if self._pool is None:
+            self._done[key] = drawing.png()
+        else:
+            self._jobs.append((key, drawing, self._pool.submit(_draw, drawing)))
+
+    def finish(self) -> dict[str, bytes]:
+        """Every submitted drawing's PNG by key; the workers are shut down."""
+        for key, drawing, job in reversed(self._jobs):
+            if job.cancel():  # not started by a worker: draw it here
+                self._done[key] = drawing.png()
+        for key, _, job in self._jobs:
+            if key not in self._done:
+                self._done[key] = job.result()
+        self._jobs = []
+        if self._pool is not None:
+            self._pool.shutdown()
+            self._pool = None
+        return self._done

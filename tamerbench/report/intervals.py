@@ -80,6 +80,21 @@ def stratified_bootstrap_ci(values: Sequence[float], statistic: Callable[..., np
     return Interval(est, float(low), float(high))
 
 
+def _sorted_statistic(name: str, srt: np.ndarray) -> np.ndarray:
+    """Estimator ``name`` of each row of ``srt`` (resamples x runs, every row sorted).
+
+    The same values as ESTIMATORS[name] along axis 1 (IQM: scipy's trim_mean cut).
+    """
+    n = srt.shape[1]
+    if name == "mean":
+        return srt.mean(axis=1)
+    if name == "median":
+        mid = n // 2
+        return srt[:, mid] if n % 2 else 0.5 * (srt[:, mid - 1] + srt[:, mid])
+    cut = int(0.25 * n)
+    return srt[:, cut:n - cut].mean(axis=1)
+
+
 def interval_estimates(runs: pd.DataFrame, by: Sequence[str], rng: np.random.Generator,
                        metrics: Sequence[str] = ("mean_reward", "end_reward"),
                        n_resamples: int = N_RESAMPLES, confidence: float = 0.95,
@@ -87,16 +102,26 @@ def interval_estimates(runs: pd.DataFrame, by: Sequence[str], rng: np.random.Gen
     """Per group of the run frame, metric and estimator: estimate and bootstrap CI.
 
     Estimators: mean, median, IQM; strata: the ``strata`` column, else one per group.
+    Per group one index matrix (:func:`bootstrap_indices`) resamples whole runs, and every
+    metric and estimator of the group is computed on those resamples (sorted once).
     Long format: ``[*by, metric, estimator, n, estimate, low, high]``.
     """
     rows = []
     for key, g in runs.groupby(list(by), sort=True, dropna=False):
         key = key if isinstance(key, tuple) else (key,)
-        s = None if strata is None else g[strata].to_numpy()
-        for metric in metrics:
+        vals = g[list(metrics)].to_numpy(dtype=float)
+        boot = None
+        if len(g) >= 2:
+            idx = bootstrap_indices(np.zeros(len(g)) if strata is None else
+                                    g[strata].to_numpy(), rng, n_resamples)
+            boot = np.sort(vals[idx], axis=1)  # resamples x runs x metrics
+        for j, metric in enumerate(metrics):
             for name, fn in ESTIMATORS.items():
-                iv = stratified_bootstrap_ci(g[metric], fn, rng, s, n_resamples, confidence)
-                rows.append((*key, metric, name, len(g), *iv))
+                est = float(fn(vals[:, j], axis=-1))
+                low = high = np.nan
+                if boot is not None:
+                    low, high = _percentile(_sorted_statistic(name, boot[:, :, j]), confidence)
+                rows.append((*key, metric, name, len(g), est, float(low), float(high)))
     return pd.DataFrame(rows, columns=[*by, "metric", "estimator", "n", "estimate", "low",
                                        "high"])
 
@@ -120,13 +145,15 @@ def poi_interval(x: Sequence[float], y: Sequence[float], rng: np.random.Generato
 
     Each arm is resampled within itself (the bootstrap is stratified by arm).
     """
+    from tamerbench.report.stats import a12_bootstrap
+
     x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
     est = probability_of_improvement(x, y)
     if min(x.size, y.size) < 2:
         return Interval(est, np.nan, np.nan)
-    xb = x[rng.integers(0, x.size, (n_resamples, x.size))]
-    yb = y[rng.integers(0, y.size, (n_resamples, y.size))]
-    low, high = _percentile(_poi(xb, yb), confidence)
+    # P(X > Y) + P(X = Y) / 2 is Vargha-Delaney's A12: the same resamples (x's block of
+    # indices, then y's), counted without a resamples x runs x runs comparison.
+    low, high = _percentile(a12_bootstrap(x, y, rng, n_resamples), confidence)
     return Interval(est, float(low), float(high))
 
 
@@ -155,10 +182,17 @@ def profile_band(values: Sequence[float], taus: Sequence[float], rng: np.random.
                  n_resamples: int = N_RESAMPLES, confidence: float = 0.95
                  ) -> tuple[np.ndarray, np.ndarray]:
     """Percentile bootstrap band of the performance profile (resamples x taus at once)."""
+    from tamerbench.report.stats import _counts
+
     x, t = np.asarray(values, dtype=float), np.asarray(taus, dtype=float)
-    xb = x[rng.integers(0, x.size, (n_resamples, x.size))]
-    prof = (xb[:, :, None] > t[None, None, :]).mean(axis=1)
-    return _percentile(prof, confidence)
+    idx = rng.integers(0, x.size, (n_resamples, x.size))
+    # Runs above tau in a resample = n - (its draws of runs <= tau): cumulative counts of
+    # the draws in sorted order, read at each tau's rank.
+    order = np.argsort(x, kind="stable")
+    cum = np.zeros((n_resamples, x.size + 1))
+    np.cumsum(_counts(idx, x.size)[:, order], axis=1, out=cum[:, 1:])
+    at_most = cum[:, np.searchsorted(x[order], t, side="right")]
+    return _percentile((x.size - at_most) / x.size, confidence)
 
 
 def reward_bounds(task: str, variant: str) -> tuple[float, float]:
@@ -309,9 +343,10 @@ def poi_figure(mats: Mapping[str, pd.DataFrame], labels: list[str], title: str) 
     for ax, (metric, m) in zip(axes[0], mats.items(), strict=True):
         grid = m.pivot(index="row", columns="col", values="poi").loc[labels, labels]
         ax.imshow(grid.to_numpy(), vmin=0, vmax=1, cmap="RdBu_r")
+        cells = {(r.row, r.col): r for r in m.itertuples(index=False)}
         for i, a in enumerate(labels):
             for j, b in enumerate(labels):
-                cell = m[(m.row == a) & (m.col == b)].iloc[0]
+                cell = cells[a, b]
                 text = f"{cell.poi:.2f}" if i == j else \
                     f"{cell.poi:.2f}\n[{cell.low:.2f}, {cell.high:.2f}]"
                 ax.text(j, i, text, ha="center", va="center", fontsize=7,
@@ -323,24 +358,47 @@ def poi_figure(mats: Mapping[str, pd.DataFrame], labels: list[str], title: str) 
     return fig
 
 
+def profile_taus(arms: Mapping[str, Mapping[str, np.ndarray]], bounds: tuple[float, float],
+                 metric: str, n: int = 200) -> np.ndarray:
+    """The thresholds tau of a performance profile: the data's span within the range."""
+    return np.linspace(*_xlim([a[metric] for a in arms.values()], bounds), n)
+
+
+def profile_bands(arms: Mapping[str, Mapping[str, np.ndarray]], bounds: tuple[float, float],
+                  rng: np.random.Generator, n_resamples: int = 500
+                  ) -> dict[tuple[str, str], tuple[np.ndarray, np.ndarray]]:
+    """(metric, arm) -> the 95% bootstrap band of its profile (arms with two runs or more)."""
+    out = {}
+    for metric in LABELS:
+        taus = profile_taus(arms, bounds, metric)
+        for label, v in arms.items():
+            if v[metric].size >= 2:
+                out[metric, label] = profile_band(v[metric], taus, rng, n_resamples)
+    return out
+
+
 def profile_figure(arms: Mapping[str, Mapping[str, np.ndarray]], bounds: tuple[float, float],
-                   title: str, rng: np.random.Generator) -> Any:
+                   title: str, rng: np.random.Generator,
+                   bands: Mapping[tuple[str, str], tuple[np.ndarray, np.ndarray]] | None = None
+                   ) -> Any:
     """Performance profiles per metric: fraction of runs above tau, one line per arm.
 
-    Each line has a 95% bootstrap band; tau spans the data within the possible range.
+    Each line has a 95% bootstrap band (``bands`` from :func:`profile_bands`, else drawn
+    here from ``rng``); tau spans the data within the possible range.
     """
     labels = list(arms)
+    if bands is None:
+        bands = profile_bands(arms, bounds, rng)
     fig, axes = _new_figure(1, len(LABELS), 12.0, 4.4)
     for ax, (metric, mlabel) in zip(axes[0], LABELS.items(), strict=True):
-        lim = _xlim([arms[a][metric] for a in labels], bounds)
-        taus = np.linspace(*lim, 200)
+        taus = profile_taus(arms, bounds, metric)
         for i, label in enumerate(labels):
             x, style = arms[label][metric], _color(label, i)
             ax.plot(taus, performance_profile(x, taus), label=label, lw=1.5, **style)
-            if x.size >= 2:
-                low, high = profile_band(x, taus, rng, 500)
+            if (metric, label) in bands:
+                low, high = bands[metric, label]
                 ax.fill_between(taus, low, high, color=style["color"], alpha=0.12, lw=0)
-        ax.set(xlim=lim, ylim=(0, 1.02), xlabel=f"tau ({mlabel})",
+        ax.set(xlim=(taus[0], taus[-1]), ylim=(0, 1.02), xlabel=f"tau ({mlabel})",
                ylabel="fraction of runs above tau", title=mlabel)
         ax.legend(fontsize=8, loc="lower left")
     fig.suptitle(title)
@@ -369,7 +427,7 @@ def condition_table(runs: pd.DataFrame, rng: np.random.Generator) -> pd.DataFram
 def add_intervals(doc: Any, runs: pd.DataFrame, rng: np.random.Generator) -> None:
     """Add "Interval estimates" (table and, per study, task and Ĥ, three figures) to ``doc``."""
     from tamerbench.report import findings as fnd
-    from tamerbench.report.figures import to_png
+    from tamerbench.report.figures import Drawing
 
     doc.heading(2, "Interval estimates (mean, median, IQM; probability of improvement; "
                    "performance profiles)")
@@ -394,13 +452,18 @@ def add_intervals(doc: Any, runs: pd.DataFrame, rng: np.random.Generator) -> Non
                                                       else "")
             slug = "_".join(x for x in (study, task, source) if x)
             slug = "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in slug)
-            doc.figure(f"intervals_{slug}.png", to_png(interval_figure(vals, est, bounds,
-                                                                        title, rng)),
+            # The figures' dots are jittered by their own generator, and every bootstrap
+            # is drawn here from ``rng``: a figure is the same wherever it is drawn.
+            doc.figure(f"intervals_{slug}.png",
+                       Drawing(interval_figure, (vals, est, bounds, title,
+                                                 np.random.default_rng(0))),
                        f"{title}: mean, median and IQM with 95% bootstrap CIs and per-run dots")
             mats = {m: poi_matrix({lab: v[m] for lab, v in vals.items()}, rng, 1000)
                     for m in LABELS}
-            doc.figure(f"poi_{slug}.png", to_png(poi_figure(mats, list(vals), title)),
+            doc.figure(f"poi_{slug}.png", Drawing(poi_figure, (mats, list(vals), title)),
                        f"{title}: probability of improvement P(row > column) with 95% CIs")
-            doc.figure(f"profiles_{slug}.png", to_png(profile_figure(vals, bounds, title,
-                                                                      rng)),
+            bands = profile_bands(vals, bounds, rng)
+            doc.figure(f"profiles_{slug}.png",
+                       Drawing(profile_figure, (vals, bounds, title,
+                                                np.random.default_rng(0), bands)),
                        f"{title}: performance profiles (fraction of runs above tau)")

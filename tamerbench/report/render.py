@@ -62,7 +62,9 @@ class Doc:
     figures: dict[str, bytes] = field(default_factory=dict)
     toc: list[tuple[int, str, str]] = field(default_factory=list)
     toc_at: int | None = None
+    painter: figures.Painter | None = None
     _ids: dict[str, int] = field(default_factory=dict)
+    _slots: dict[str, tuple[int, str]] = field(default_factory=dict)
 
     def heading(self, level: int, text: str) -> str:
         """Add a heading of ``level`` (1 = title); levels 2 and 3 enter the contents."""
@@ -99,15 +101,38 @@ class Doc:
                     f"{body}</details>")
         self.html.append(body)
 
-    def figure(self, name: str, png: bytes, caption: str) -> None:
-        """Add figure ``figures/<name>``: embedded as base64 PNG, linked to the full-size file."""
-        self.figures[name] = png
+    def figure(self, name: str, png: bytes | figures.Drawing, caption: str) -> None:
+        """Add figure ``figures/<name>``: embedded as base64 PNG, linked to the full-size file.
+
+        ``png``: the PNG bytes, or a :class:`figures.Drawing`, drawn by the doc's painter
+        (possibly in another process; :meth:`finish` collects it) or else at once.
+        """
         self.md.append(f"[![{caption}](figures/{name})](figures/{name})\n")
+        self._slots[name] = (len(self.html), caption)
+        self.html.append("")
+        if isinstance(png, figures.Drawing):
+            if self.painter is not None:
+                self.painter.submit(name, png)
+                return
+            png = png.png()
+        self._embed(name, png)
+
+    def _embed(self, name: str, png: bytes) -> None:
+        at, caption = self._slots[name]
+        self.figures[name] = png
         data = base64.b64encode(png).decode("ascii")
-        self.html.append(f'<figure><a href="figures/{html.escape(name)}">'
+        self.html[at] = (f'<figure><a href="figures/{html.escape(name)}">'
                          f'<img alt="{html.escape(caption)}" src="data:image/png;base64,{data}">'
                          f"</a><figcaption>{html.escape(caption)} (click for full size)"
                          "</figcaption></figure>")
+
+    def finish(self) -> None:
+        """Collect the figures the painter drew (a no-op without one)."""
+        if self.painter is not None:
+            for name, png in self.painter.finish().items():
+                self._embed(name, png)
+            self.painter = None
+            self.figures = {n: self.figures[n] for n in self._slots if n in self.figures}
 
     def pre(self, text: str, lang: str = "", summary: str | None = None) -> None:
         """Add preformatted text; with ``summary``, collapsible in the HTML page."""
@@ -362,7 +387,7 @@ def _curves(doc: Doc, ctx: Context, task: str) -> None:
                   f"scaled to the episodes after {curves.zoom}") if curves.zoom else ""
         shaded = "; shaded: training window" if windows else ""
         doc.figure(_slug("curves", ctx.prefix.rstrip(", "), task, suffix) + ".png",
-                   figures.to_png(figures.learning_curves(curves, title)),
+                   figures.Drawing(figures.learning_curves, (curves, title)),
                    f"{title}, mean reward per episode over runs, band {BAND_LABELS[ctx.band]}"
                    f"{cut}{zoomed}{shaded}")
 
@@ -379,8 +404,8 @@ def _scores(doc: Doc, ctx: Context, task: str) -> None:
     title = f"{ctx.prefix}{task}: per-run scores"
     cut = " (intervals cut to the possible return range)" if bounds else ""
     doc.figure(_slug("scores", ctx.prefix.rstrip(", "), task) + ".png",
-               figures.to_png(figures.scores(summ, values, conds[["condition", "technique"]],
-                                             title)),
+               figures.Drawing(figures.scores, (summ, values, conds[["condition", "technique"]],
+                                                title)),
                f"{title}: mean and 95% CI per condition{cut}, each dot one run")
 
 
@@ -489,12 +514,12 @@ def _sensitivity(doc: Doc, ctx: Context, task: str) -> None:
                   for (f, s, v), g in shown.groupby(["facet", "series", param], dropna=False)
                   for m in stats.METRICS}
         title = f"{ctx.prefix}{task}: {kind}, metrics against {param}"
-        fig = figures.sensitivity(summ, values, param, facets, title)
+        fig = figures.Drawing(figures.sensitivity, (summ, values, param, facets, title))
         name = _slug("robust" if kind.startswith("trainer") else "sensitivity", param,
                      ctx.prefix.rstrip(", "), task) + ".png"
         hhats = "hhat_path" in runs and runs["hhat_path"].nunique() > 1
         per = f" per {'Ĥ' if hhats else 'trainer'}" if facets != [""] else ""
-        doc.figure(name, figures.to_png(fig),
+        doc.figure(name, fig,
                    f"{title}{per} (mean over runs, 95% CI cut to the possible return range, "
                    "dots: runs; horizontal lines: baselines)")
         if param in claims.SWEEP_AXES:
@@ -547,7 +572,7 @@ def _prior_learning(doc: Doc, ctx: Context, task: str) -> None:
     doc.table(shown, "prior learning")
     title = f"{ctx.prefix}{task}: with and without prior MDP-only learning (paper Fig. 7)"
     doc.figure(_slug("prior", ctx.prefix.rstrip(", "), task) + ".png",
-               figures.to_png(figures.prior_learning(table, title)),
+               figures.Drawing(figures.prior_learning, (table, title)),
                f"{title}: mean reward over the equal-length window, bars ±1 SE as in the paper, "
                "dots: runs")
 
@@ -628,18 +653,38 @@ def context(episodes: pd.DataFrame, manifest: Mapping[str, Any] | Sequence[Mappi
     return Context(episodes, runs, manifests, band, alpha, np.random.default_rng(seed))
 
 
+def figure_workers() -> int:
+    """Processes that draw figures beside the report's own: 1 on two cores or more, else 0."""
+    import os
+
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    return 1 if (cores or 1) >= 2 else 0
+
+
 def render(episodes: pd.DataFrame, manifest: Mapping[str, Any] | Sequence[Mapping[str, Any]],
            band: str = "ci", end_window: int | Mapping[str, int] | None = None,
-           alpha: float = 0.05, seed: int = 0, warnings: Sequence[str] = ()) -> Doc:
+           alpha: float = 0.05, seed: int = 0, warnings: Sequence[str] = (),
+           workers: int | None = None) -> Doc:
     """The report of the episode frame ``episodes`` as a :class:`Doc` (nothing written).
 
     ``manifest``: the study's manifest, or one per study when ``episodes`` holds several
     (column ``study``). ``end_window``: end-run window k (int, or task -> k; default 10 for
     mountain car, 5 for cart pole). ``seed`` seeds the display-only bootstraps.
     ``warnings`` (from :func:`tamerbench.harness.results.read`) open the report.
+    ``workers``: processes drawing figures while the statistics are computed (default
+    :func:`figure_workers`; 0 draws each figure in this process when it is added). The
+    report is the same either way.
     """
     ctx = context(episodes, manifest, band, end_window, alpha, seed)
-    doc = Doc()
+    doc = Doc(painter=figures.Painter(figure_workers() if workers is None else workers))
+    try:
+        _sections(doc, ctx, warnings)
+    finally:
+        doc.finish()
+    return doc
+
+
+def _sections(doc: Doc, ctx: Context, warnings: Sequence[str]) -> None:
     _header(doc, ctx)
     if warnings:
         doc.heading(2, "Warnings: read these first")
@@ -656,7 +701,6 @@ def render(episodes: pd.DataFrame, manifest: Mapping[str, Any] | Sequence[Mappin
     families.add_exploratory(doc, ctx.runs, ctx.alpha, pairs)
     intervals.add_intervals(doc, ctx.runs, ctx.rng)
     _provenance(doc, ctx)
-    return doc
 
 
 def build_report(episodes: pd.DataFrame,
@@ -664,7 +708,8 @@ def build_report(episodes: pd.DataFrame,
                  **options: Any) -> Path:
     """Write ``out/report.md``, ``out/report.html`` and ``out/figures/*.png``; return ``out``.
 
-    ``options`` are those of :func:`render` (band, end_window, alpha, seed, warnings).
+    ``options`` are those of :func:`render` (band, end_window, alpha, seed, warnings,
+    workers).
     """
     out = Path(out)
     doc = render(episodes, manifest, **options)
