@@ -9,6 +9,7 @@ BASELINES: ``sarsa`` (SARSA-only) and ``tamer`` (TAMER-only).
 from __future__ import annotations
 
 from collections.abc import Iterator
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -38,20 +39,37 @@ def matched_baselines(conds: pd.DataFrame, row: pd.Series, technique: str) -> li
     trainer, ``trainer_*`` and ``hhat_*`` parameters are preferred (the TAMER-only policy
     of the same Ĥ, as in the paper); if none has them, all candidates are used.
     """
-    keys = [c for c in ("trainer", *stats.trainer_columns(conds), *stats.hhat_columns(conds))
-            if c in conds] if technique == "tamer" else []
-    cand = conds[(conds["task"] == row["task"]) & (conds["technique"] == technique)]
-    if "variant" in conds:
-        cand = cand[cand["variant"] == row["variant"]]
-    cand = cand[cand["condition"] != row["condition"]]
-    if technique == "tamer":
-        match = np.ones(len(cand), dtype=bool)
-        for k in keys:
-            col = cand[k]
-            match &= (col.isna().to_numpy() if pd.isna(row[k])
-                      else (col == row[k]).fillna(False).to_numpy(dtype=bool))
-        cand = cand[match] if match.any() else cand
-    return list(cand["condition"])
+    return _Matcher(conds).baselines(row, technique)
+
+
+class _Matcher:
+    """:func:`matched_baselines` over one conditions frame, read once into plain records."""
+
+    def __init__(self, conds: pd.DataFrame) -> None:
+        self.keys = [c for c in ("trainer", *stats.trainer_columns(conds),
+                                 *stats.hhat_columns(conds)) if c in conds]
+        self.variant = "variant" in conds
+        self.records = _matching_columns(conds).to_dict("records")
+        self.by: dict[tuple, list[dict]] = {}
+        for rec in self.records:
+            key = (rec["task"], rec["technique"], rec.get("variant") if self.variant else None)
+            self.by.setdefault(key, []).append(rec)
+
+    def baselines(self, row: Any, technique: str) -> list[str]:
+        cand = [c for c in self.by.get((row["task"], technique,
+                                        row["variant"] if self.variant else None), [])
+                if c["condition"] != row["condition"]]
+        if technique == "tamer":
+            match = [c for c in cand if all(_same(c[k], row[k]) for k in self.keys)]
+            cand = match or cand
+        return [c["condition"] for c in cand]
+
+
+def _same(value: Any, wanted: Any) -> bool:
+    """Equal, or both missing (a baseline and a condition without that parameter)."""
+    if pd.isna(wanted):
+        return bool(pd.isna(value))
+    return not pd.isna(value) and bool(value == wanted)
 
 
 def _matching_columns(conds: pd.DataFrame) -> pd.DataFrame:
@@ -61,14 +79,14 @@ def _matching_columns(conds: pd.DataFrame) -> pd.DataFrame:
     return conds[[c for c in keys if c in conds]]
 
 
-def _pairs(conds: pd.DataFrame) -> Iterator[tuple[pd.Series, str]]:
-    """(condition row, baseline condition) for every comparison; baselines are not mirrored."""
-    narrow = _matching_columns(conds)
-    for _, row in narrow.iterrows():
+def _pairs(conds: pd.DataFrame) -> Iterator[tuple[dict[str, Any], str]]:
+    """(condition record, baseline condition) for every comparison; baselines are not mirrored."""
+    match = _Matcher(conds)
+    for row in match.records:
         for i, base in enumerate(BASELINES):
             if row["technique"] in BASELINES[: i + 1]:
                 continue
-            for b in matched_baselines(narrow, row, base):
+            for b in match.baselines(row, base):
                 yield row, b
 
 
@@ -159,17 +177,19 @@ def full_success(runs: pd.DataFrame, alpha: float = 0.05) -> pd.DataFrame:
     Welch (:func:`tamerbench.report.contrast.compare`); ``tests`` names the tests used.
     Empty when a task lacks either baseline.
     """
-    conds, values, reps = _matching_columns(conditions(runs)), _values(runs), _replicates(runs)
+    match, values, reps = _Matcher(conditions(runs)), _values(runs), _replicates(runs)
     rows = []
-    for _, row in conds[~conds["technique"].isin(BASELINES)].iterrows():
-        for s in matched_baselines(conds, row, "sarsa"):
-            for t in matched_baselines(conds, row, "tamer"):
+    for row in match.records:
+        if row["technique"] in BASELINES:
+            continue
+        for s in match.baselines(row, "sarsa"):
+            for t in match.baselines(row, "tamer"):
                 rows.append(_success_row(values, reps, row, s, t, alpha))
     return pd.DataFrame(rows)
 
 
 def _success_row(values: dict[tuple[str, str, str], np.ndarray],
-                 reps: dict[tuple[str, str], np.ndarray] | None, row: pd.Series, sarsa: str,
+                 reps: dict[tuple[str, str], np.ndarray] | None, row: Any, sarsa: str,
                  tamer: str, alpha: float) -> dict[str, object]:
     out: dict[str, object] = dict(task=row["task"], condition=row["condition"],
                                   technique=row["technique"], sarsa=sarsa, tamer=tamer)

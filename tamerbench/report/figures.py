@@ -13,18 +13,20 @@ import functools
 import io
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import matplotlib as mpl
 import numpy as np
 import pandas as pd
-from matplotlib.axes import Axes
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.collections import LineCollection
-from matplotlib.figure import Figure
-from matplotlib.patches import Patch
 
 from tamerbench.report.stats import METRICS
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+
+# matplotlib is imported where a figure is drawn, not with this module: a report's
+# figures are drawn by a worker process (Painter), which then imports it while the
+# report's own process computes the statistics.
 
 SARSA_STYLE = dict(color="black", ls="--", lw=1.4)
 #: TAMER-only baselines: greys with distinct dash patterns, so two never look alike.
@@ -63,6 +65,8 @@ def palette(n: int) -> list[object]:
     """
     if n <= 8:
         return [COLORBLIND[i % len(COLORBLIND)] for i in range(n)]
+    import matplotlib as mpl
+
     return [tuple(c[:3]) for c in mpl.colormaps["viridis"](np.linspace(0, 1, n + 2)[1:-1])]
 
 
@@ -96,6 +100,9 @@ class Curves:
 
 
 def _figure(width: float, height: float, layout: str | None = "constrained") -> Figure:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
     fig = Figure(figsize=(width, height), layout=layout)
     FigureCanvasAgg(fig)
     return fig
@@ -109,6 +116,8 @@ def _styled(draw: Callable[..., Figure]) -> Callable[..., Figure]:
     """Draw inside the report's style: white grid, small fonts (read when text is made)."""
     @functools.wraps(draw)
     def wrapper(*args: object, **kwargs: object) -> Figure:
+        import matplotlib as mpl
+
         with mpl.rc_context({**WHITEGRID, **FONT}):
             return draw(*args, **kwargs)
     return wrapper
@@ -206,6 +215,8 @@ def _curve_panel(ax: Axes, curves: Curves, panel: Panel, lines: Mapping[str, np.
         _ylim_after(ax, np.concatenate(later) if later else np.array([]))
     handles, labels = ax.get_legend_handles_labels()
     if any(c in curves.windows for c in panel.conditions):
+        from matplotlib.patches import Patch
+
         handles.append(Patch(color="0.6", alpha=0.3, lw=0))
         labels.append("shaded: training window")
     ax.legend(handles, labels, loc="upper left", bbox_to_anchor=(0.0, legend_at), ncol=2,
@@ -271,7 +282,10 @@ def scores(summary: pd.DataFrame, values: Mapping[tuple[str, str], np.ndarray],
             styles[cond]["color"] = colors[tech]
     rng = np.random.default_rng(0)  # jitter of the dots only
     conds = list(conditions["condition"])
-    rgba = [mpl.colors.to_rgba(styles[c]["color"]) for c in conds]
+    from matplotlib.collections import LineCollection
+    from matplotlib.colors import to_rgba
+
+    rgba = [to_rgba(styles[c]["color"]) for c in conds]
     for ax, (metric, label) in zip(axes, METRICS.items(), strict=True):
         s = summary[summary["metric"] == metric].set_index("condition").loc[conds]
         ax.add_collection(LineCollection(
@@ -446,14 +460,20 @@ def _draw(drawing: Drawing) -> bytes:
     return drawing.png()
 
 
+def _warm_up() -> None:
+    """Import matplotlib and load its font (a worker does this while the caller loads)."""
+    to_png(_figure(1.0, 1.0, layout=None))
+
+
 class Painter:
     """Draws :class:`Drawing` objects into PNG bytes, in ``workers`` processes beside this one.
 
-    Worker processes are forked (they inherit the imported modules, so they start at
-    once) and draw while the caller goes on computing; :meth:`finish` draws what no
-    worker has started yet in the caller itself, last submitted first, and returns every
-    PNG by key. With ``workers`` 0, or where fork is not available, drawings are drawn
-    when submitted.
+    Worker processes are forked at once (they inherit the imported modules) and import
+    matplotlib while the caller goes on loading results and computing; they draw while it
+    computes. :meth:`finish` draws in the caller what no worker has started yet (last
+    submitted first, while two or more wait, or any once the caller has matplotlib) and
+    returns every PNG by key. With ``workers`` 0, or where fork is not available,
+    drawings are drawn when submitted.
     """
 
     def __init__(self, workers: int = 1) -> None:
@@ -466,6 +486,8 @@ class Painter:
             from concurrent.futures import ProcessPoolExecutor
 
             self._pool = ProcessPoolExecutor(workers, mp_context=mp.get_context("fork"))
+            for _ in range(workers):
+                self._pool.submit(_warm_up)
 
     def submit(self, key: str, drawing: Drawing) -> None:
         """Queue ``drawing`` under ``key`` (drawn now without workers)."""
@@ -476,9 +498,12 @@ class Painter:
 
     def finish(self) -> dict[str, bytes]:
         """Every submitted drawing's PNG by key; the workers are shut down."""
+        import sys
+
         for key, drawing, job in reversed(self._jobs):
-            if job.cancel():  # not started by a worker: draw it here
-                self._done[key] = drawing.png()
+            waiting = sum(not (j.running() or j.done()) for _, _, j in self._jobs)
+            if (waiting >= 2 or "matplotlib.figure" in sys.modules) and job.cancel():
+                self._done[key] = drawing.png()  # not started by a worker: draw it here
         for key, _, job in self._jobs:
             if key not in self._done:
                 self._done[key] = job.result()

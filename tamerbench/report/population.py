@@ -25,16 +25,16 @@ the between-replicate variation both runs share.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pandas as pd
-import statsmodels.api as sm
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
 from scipy import stats as sps
 
 from tamerbench.report import claims, stats
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 KEYS = ("study", "task", "replicate")
 """A run and its SARSA-only pair share these."""
@@ -235,6 +235,8 @@ def trait_regression(gains: pd.DataFrame, traits: Sequence[str],
     slopes that do not adjust for the other traits). Columns: task, technique, metric,
     model, term, coef, low, high, p, trainers, r2.
     """
+    import statsmodels.api as sm  # here: its import costs more than most reports
+
     rows = []
     for (task, tech), grp in gains.groupby(["task", "technique"], sort=True):
         sub = grp[grp["replicate"].isin(complete_replicates(grp))]
@@ -269,6 +271,9 @@ def trait_regression(gains: pd.DataFrame, traits: Sequence[str],
 # --- drawing ------------------------------------------------------------------------------
 
 def _figure(width: float, height: float) -> Figure:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
     fig = Figure(figsize=(width, height), layout="constrained")
     FigureCanvasAgg(fig)
     return fig

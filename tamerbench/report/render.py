@@ -664,7 +664,7 @@ def figure_workers() -> int:
 def render(episodes: pd.DataFrame, manifest: Mapping[str, Any] | Sequence[Mapping[str, Any]],
            band: str = "ci", end_window: int | Mapping[str, int] | None = None,
            alpha: float = 0.05, seed: int = 0, warnings: Sequence[str] = (),
-           workers: int | None = None) -> Doc:
+           workers: int | figures.Painter | None = None) -> Doc:
     """The report of the episode frame ``episodes`` as a :class:`Doc` (nothing written).
 
     ``manifest``: the study's manifest, or one per study when ``episodes`` holds several
@@ -672,11 +672,13 @@ def render(episodes: pd.DataFrame, manifest: Mapping[str, Any] | Sequence[Mappin
     mountain car, 5 for cart pole). ``seed`` seeds the display-only bootstraps.
     ``warnings`` (from :func:`tamerbench.harness.results.read`) open the report.
     ``workers``: processes drawing figures while the statistics are computed (default
-    :func:`figure_workers`; 0 draws each figure in this process when it is added). The
-    report is the same either way.
+    :func:`figure_workers`; 0 draws each figure in this process when it is added), or a
+    :class:`figures.Painter` already started. The report is the same either way.
     """
+    painter = workers if isinstance(workers, figures.Painter) else \
+        figures.Painter(figure_workers() if workers is None else workers)
+    doc = Doc(painter=painter)
     ctx = context(episodes, manifest, band, end_window, alpha, seed)
-    doc = Doc(painter=figures.Painter(figure_workers() if workers is None else workers))
     try:
         _sections(doc, ctx, warnings)
     finally:
@@ -760,11 +762,16 @@ def cli_report(args: argparse.Namespace) -> int:
     folders = args.results_dir if isinstance(args.results_dir, list) else [args.results_dir]
     if len(folders) > 1 and not args.out:
         raise UserError("a report of several results folders needs --out DIR")
-    episodes, manifests, warnings = load_results(folders, getattr(args, "skip_bad", False))
+    painter = figures.Painter(figure_workers())  # its worker starts up during the load
+    try:
+        episodes, manifests, warnings = load_results(folders, getattr(args, "skip_bad", False))
+    except BaseException:
+        painter.finish()
+        raise
     name = manifests[0].get("study", Path(folders[0]).name)
     out = Path(args.out) if args.out else Path("reports") / str(name)
     build_report(episodes, manifests if len(manifests) > 1 else manifests[0], out,
-                 band=getattr(args, "band", "ci"), warnings=warnings)
+                 band=getattr(args, "band", "ci"), warnings=warnings, workers=painter)
     for warning in warnings:
         print(f"tamerbench report: warning: {warning}", file=sys.stderr)
     print(f"wrote {out / 'report.md'}, {out / 'report.html'} and {out / 'figures'}/")

@@ -119,20 +119,29 @@ def per_run_metrics(episodes: pd.DataFrame,
     ``end_reward`` (mean of the last k counted episodes; k from ``end_window``: an int for
     every task, or a task -> k mapping over END_WINDOW).
     """
-    ep = counted_episodes(episodes).sort_values(["run_id", "episode"], kind="stable")
-    want = (*RUN_COLUMNS, *trainer_columns(ep), *hhat_columns(ep), *columns)
-    desc = list(dict.fromkeys(c for c in want if c in ep.columns))
-    run_ids = ep["run_id"].to_numpy()
-    starts = np.flatnonzero(np.r_[True, run_ids[1:] != run_ids[:-1]])
-    ends = np.r_[starts[1:], len(ep)]
-    runs = ep.iloc[starts][["run_id", *desc]].reset_index(drop=True)
+    # Rows in (run_id, episode) order, found without sorting the whole (wide) frame: only
+    # the runs' first rows and the rewards are taken.
+    rows = np.arange(len(episodes))
+    if "training" in episodes and "mode" in episodes:
+        phase1 = (episodes["mode"] == "sequential").to_numpy(dtype=bool) & \
+            episodes["training"].to_numpy(dtype=bool)
+        rows = rows[~phase1]
+    codes, _ = pd.factorize(episodes["run_id"].to_numpy()[rows], sort=True)
+    rows = rows[np.lexsort((episodes["episode"].to_numpy()[rows], codes))]
+    codes = np.sort(codes)
+    want = (*RUN_COLUMNS, *trainer_columns(episodes), *hhat_columns(episodes), *columns)
+    desc = list(dict.fromkeys(c for c in want if c in episodes.columns))
+    starts = np.flatnonzero(np.r_[True, codes[1:] != codes[:-1]]) if len(rows) else \
+        np.array([], dtype=int)
+    ends = np.r_[starts[1:], len(rows)]
+    runs = episodes[["run_id", *desc]].iloc[rows[starts]].reset_index(drop=True)
     runs = promote_numeric(runs)
     runs["episodes"] = ends - starts
     runs["end_window"] = [_window(t, end_window) for t in runs["task"]]
     k = runs["end_window"].to_numpy()
     if len(k) and k.min() < 1:
         raise ValueError(f"end-run window must be >= 1 episode, got {k.min()}")
-    reward = np.r_[ep["reward"].to_numpy(dtype=float), 0.0]
+    reward = np.r_[episodes["reward"].to_numpy(dtype=float)[rows], 0.0]
     runs["mean_reward"] = np.add.reduceat(reward, starts) / (ends - starts) if len(starts) \
         else np.array([])
     first = np.maximum(ends - k, starts)
