@@ -872,12 +872,28 @@ def _assemble(found: Inspection) -> pd.DataFrame:
     run = run[rows]
     eps = episodes.drop_columns(["run_id"]).take(pa.array(rows)).to_pandas()
     # Columns are taken as arrays of their own dtype (one take each): converting string
-    # columns to numpy objects and back costs more than the rest of the load.
+    # columns to numpy objects and back costs more than the rest of the load. Rows are
+    # sorted by run, so a parameter column is its values repeated by the runs' episode
+    # counts (numpy columns: np.repeat, much faster than a take); object columns are
+    # passed as object Series, which pandas does not scan to infer a type.
+    counts = np.bincount(run, minlength=len(params))
+
+    def spread(c: str) -> Any:
+        col = params[c]
+        if isinstance(col.dtype, np.dtype):
+            if col.dtype != object:
+                return np.repeat(col.to_numpy(), counts)
+            empty = all(v is None for v in col)  # a null column: numpy fills with None
+            values = np.empty(len(run), dtype=object) if empty else \
+                np.repeat(col.to_numpy(), counts)
+            return pd.Series(values, dtype=object, copy=False)
+        return col.array.take(run)
+
     columns: dict[str, Any] = {}
     for c in SPEC_COLUMNS:
-        columns[c] = params[c].array.take(run) if c in params else np.full(len(run), None)
+        columns[c] = spread(c) if c in params else np.full(len(run), None)
     columns |= {c: eps[c].array for c in eps.columns}
-    columns |= {c: params[c].array.take(run) for c in params.columns if c not in SPEC_COLUMNS}
+    columns |= {c: spread(c) for c in params.columns if c not in SPEC_COLUMNS}
     return pd.DataFrame(columns, copy=False)
 
 
