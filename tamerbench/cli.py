@@ -45,6 +45,9 @@ def _add_report(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--skip-bad", action="store_true",
                    help="leave out results files that fail verification (the report says so)"
                         " instead of refusing them")
+    p.add_argument("--each", action="store_true",
+                   help="one report per results folder, in OUT/<study>/ (default OUT: "
+                        "reports/), from one process")
     p.set_defaults(handler="tamerbench.report.render:cli_report")
 
 

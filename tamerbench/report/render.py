@@ -758,21 +758,37 @@ def load_results(folders: Sequence[str | Path], skip_bad: bool = False
 
 
 def cli_report(args: argparse.Namespace) -> int:
-    """``tamerbench report RESULTS_DIR [RESULTS_DIR ...] [--out DIR] [--band ci|se]``."""
+    """``tamerbench report RESULTS_DIR [RESULTS_DIR ...] [--out DIR] [--band ci|se] [--each]``.
+
+    Several folders make one combined report (``--out`` required), or with ``--each`` one
+    report per folder, ``<out>/<study>/`` (``out`` defaults to ``reports``), written by one
+    process: the package is imported once for all of them.
+    """
     folders = args.results_dir if isinstance(args.results_dir, list) else [args.results_dir]
-    if len(folders) > 1 and not args.out:
-        raise UserError("a report of several results folders needs --out DIR")
+    if getattr(args, "each", False):
+        root = Path(args.out) if args.out else Path("reports")
+        jobs = [([f], None, root) for f in folders]
+    else:
+        if len(folders) > 1 and not args.out:
+            raise UserError("a report of several results folders needs --out DIR")
+        jobs = [(folders, Path(args.out) if args.out else None, Path("reports"))]
+    for group, out, root in jobs:
+        _one_report(args, group, out, root)
+    return 0
+
+
+def _one_report(args: argparse.Namespace, folders: Sequence[str], out: Path | None,
+                root: Path) -> None:
+    """Load ``folders`` and write their report to ``out`` (else ``root/<study>``)."""
     painter = figures.Painter(figure_workers())  # its worker starts up during the load
     try:
         episodes, manifests, warnings = load_results(folders, getattr(args, "skip_bad", False))
     except BaseException:
         painter.finish()
         raise
-    name = manifests[0].get("study", Path(folders[0]).name)
-    out = Path(args.out) if args.out else Path("reports") / str(name)
+    out = out or root / str(manifests[0].get("study", Path(folders[0]).name))
     build_report(episodes, manifests if len(manifests) > 1 else manifests[0], out,
                  band=getattr(args, "band", "ci"), warnings=warnings, workers=painter)
     for warning in warnings:
         print(f"tamerbench report: warning: {warning}", file=sys.stderr)
     print(f"wrote {out / 'report.md'}, {out / 'report.html'} and {out / 'figures'}/")
-    return 0
