@@ -32,6 +32,7 @@ import pandas as pd
 from scipy import stats as sps
 
 from tamerbench.report import claims, stats
+from tamerbench.report.figures import Drawing  # drawn by the report's figure worker
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -413,7 +414,7 @@ def _heatmaps(doc: Any, ctx: Any, gains: pd.DataFrame) -> None:
                 + _best(cm))
         title = f"{ctx.prefix}{task}, {tech}: gain over SARSA-only"
         doc.figure(_slug("population", ctx.prefix.rstrip(", "), task, tech) + ".png",
-                   _png(heatmap_figure(c, title)),
+                   Drawing(heatmap_figure, (c, title)),
                    f"{title} by training start (rows) and c_s (columns); + / −: helps / hurts "
                    "after BH")
     doc.bullets(summary)
@@ -473,10 +474,6 @@ def _regression(doc: Any, ctx: Any, gains: pd.DataFrame, traits: list[str]) -> N
     task = str(ctx.runs["task"].iloc[0])
     title = f"{ctx.prefix}{task}: trainer traits and the gain over SARSA-only"
     doc.figure(_slug("traits", ctx.prefix.rstrip(", "), task) + ".png",
-               _png(coefficient_figure(reg, title)),
+               Drawing(coefficient_figure, (reg, title)),
                f"{title}: standardised OLS coefficients with 95% HC3 CIs")
 
-
-def _png(fig: Figure) -> bytes:
-    from tamerbench.report.figures import to_png
-    return to_png(fig)
