@@ -25,16 +25,17 @@ the between-replicate variation both runs share.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pandas as pd
-import statsmodels.api as sm
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
 from scipy import stats as sps
 
 from tamerbench.report import claims, stats
+from tamerbench.report.figures import Drawing  # drawn by the report's figure worker
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 KEYS = ("study", "task", "replicate")
 """A run and its SARSA-only pair share these."""
@@ -235,6 +236,8 @@ def trait_regression(gains: pd.DataFrame, traits: Sequence[str],
     slopes that do not adjust for the other traits). Columns: task, technique, metric,
     model, term, coef, low, high, p, trainers, r2.
     """
+    import statsmodels.api as sm  # here: its import costs more than most reports
+
     rows = []
     for (task, tech), grp in gains.groupby(["task", "technique"], sort=True):
         sub = grp[grp["replicate"].isin(complete_replicates(grp))]
@@ -269,6 +272,9 @@ def trait_regression(gains: pd.DataFrame, traits: Sequence[str],
 # --- drawing ------------------------------------------------------------------------------
 
 def _figure(width: float, height: float) -> Figure:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
     fig = Figure(figsize=(width, height), layout="constrained")
     FigureCanvasAgg(fig)
     return fig
@@ -408,7 +414,7 @@ def _heatmaps(doc: Any, ctx: Any, gains: pd.DataFrame) -> None:
                 + _best(cm))
         title = f"{ctx.prefix}{task}, {tech}: gain over SARSA-only"
         doc.figure(_slug("population", ctx.prefix.rstrip(", "), task, tech) + ".png",
-                   _png(heatmap_figure(c, title)),
+                   Drawing(heatmap_figure, (c, title)),
                    f"{title} by training start (rows) and c_s (columns); + / −: helps / hurts "
                    "after BH")
     doc.bullets(summary)
@@ -468,10 +474,6 @@ def _regression(doc: Any, ctx: Any, gains: pd.DataFrame, traits: list[str]) -> N
     task = str(ctx.runs["task"].iloc[0])
     title = f"{ctx.prefix}{task}: trainer traits and the gain over SARSA-only"
     doc.figure(_slug("traits", ctx.prefix.rstrip(", "), task) + ".png",
-               _png(coefficient_figure(reg, title)),
+               Drawing(coefficient_figure, (reg, title)),
                f"{title}: standardised OLS coefficients with 95% HC3 CIs")
 
-
-def _png(fig: Figure) -> bytes:
-    from tamerbench.report.figures import to_png
-    return to_png(fig)

@@ -119,20 +119,29 @@ def per_run_metrics(episodes: pd.DataFrame,
     ``end_reward`` (mean of the last k counted episodes; k from ``end_window``: an int for
     every task, or a task -> k mapping over END_WINDOW).
     """
-    ep = counted_episodes(episodes).sort_values(["run_id", "episode"], kind="stable")
-    want = (*RUN_COLUMNS, *trainer_columns(ep), *hhat_columns(ep), *columns)
-    desc = list(dict.fromkeys(c for c in want if c in ep.columns))
-    run_ids = ep["run_id"].to_numpy()
-    starts = np.flatnonzero(np.r_[True, run_ids[1:] != run_ids[:-1]])
-    ends = np.r_[starts[1:], len(ep)]
-    runs = ep.iloc[starts][["run_id", *desc]].reset_index(drop=True)
+    # Rows in (run_id, episode) order, found without sorting the whole (wide) frame: only
+    # the runs' first rows and the rewards are taken.
+    rows = np.arange(len(episodes))
+    if "training" in episodes and "mode" in episodes:
+        phase1 = (episodes["mode"] == "sequential").to_numpy(dtype=bool) & \
+            episodes["training"].to_numpy(dtype=bool)
+        rows = rows[~phase1]
+    codes, _ = pd.factorize(episodes["run_id"].to_numpy()[rows], sort=True)
+    rows = rows[np.lexsort((episodes["episode"].to_numpy()[rows], codes))]
+    codes = np.sort(codes)
+    want = (*RUN_COLUMNS, *trainer_columns(episodes), *hhat_columns(episodes), *columns)
+    desc = list(dict.fromkeys(c for c in want if c in episodes.columns))
+    starts = np.flatnonzero(np.r_[True, codes[1:] != codes[:-1]]) if len(rows) else \
+        np.array([], dtype=int)
+    ends = np.r_[starts[1:], len(rows)]
+    runs = episodes[["run_id", *desc]].iloc[rows[starts]].reset_index(drop=True)
     runs = promote_numeric(runs)
     runs["episodes"] = ends - starts
     runs["end_window"] = [_window(t, end_window) for t in runs["task"]]
     k = runs["end_window"].to_numpy()
     if len(k) and k.min() < 1:
         raise ValueError(f"end-run window must be >= 1 episode, got {k.min()}")
-    reward = np.r_[ep["reward"].to_numpy(dtype=float), 0.0]
+    reward = np.r_[episodes["reward"].to_numpy(dtype=float)[rows], 0.0]
     runs["mean_reward"] = np.add.reduceat(reward, starts) / (ends - starts) if len(starts) \
         else np.array([])
     first = np.maximum(ends - k, starts)
@@ -335,16 +344,23 @@ def a12_bootstrap(a: Sequence[float], b: Sequence[float], rng: np.random.Generat
     """A12 of ``n_resamples`` bootstrap resamples (runs resampled within each group).
 
     Vectorised: with W[i, j] = 1, 0.5 or 0 as a_i >, =, < b_j, a resample drawing run i
-    of ``a`` c_i times and run j of ``b`` d_j times has A12 = c W d / (n1 n2). The indices
-    are drawn from ``rng`` (a's block of n_resamples x n1, then b's).
+    of ``a`` c_i times and run j of ``b`` d_j times has A12 = c W d / (n1 n2). W d is read
+    off the cumulative counts of the resampled b runs in sorted order (the b draws below
+    a_i plus half those equal to it), so the cost is resamples x (n1 + n2) and every sum is
+    exact (integers and halves). The indices are drawn from ``rng`` (a's block of
+    n_resamples x n1, then b's).
     """
     a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
     n1, n2 = a.size, b.size
-    wins = (a[:, None] > b[None, :]) + 0.5 * (a[:, None] == b[None, :])
     ia = rng.integers(0, n1, size=(n_resamples, n1))
     ib = rng.integers(0, n2, size=(n_resamples, n2))
     ca, cb = _counts(ia, n1), _counts(ib, n2)
-    return ((ca @ wins) * cb).sum(axis=1) / (n1 * n2)
+    order = np.argsort(b, kind="stable")
+    cum = np.zeros((n_resamples, n2 + 1))
+    np.cumsum(cb[:, order], axis=1, out=cum[:, 1:])
+    below = cum[:, np.searchsorted(b[order], a, side="left")]
+    upto = cum[:, np.searchsorted(b[order], a, side="right")]
+    return (ca * (below + upto)).sum(axis=1) / (2 * n1 * n2)
 
 
 def _counts(idx: np.ndarray, n: int) -> np.ndarray:
