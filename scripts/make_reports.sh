@@ -39,7 +39,19 @@ report() {  # report OUT FOLDER...: one (combined when several) report, timed
   fi
 }
 
-for s in "${studies[@]}"; do report "reports/$s" "$root/$s"; done
+# the per-study reports from one process (tamerbench report --each): one import, one load each
+present=()
+for s in "${studies[@]}"; do
+  if [[ -d $root/$s ]]; then present+=("$root/$s"); else skipped+=("reports/$s (no $root/$s)"); fi
+done
+if ((${#present[@]})); then
+  t0=$SECONDS
+  if tamerbench report "${present[@]}" --each --out reports > /dev/null; then
+    echo "${#present[@]} study reports (--each): $((SECONDS - t0)) s"
+  else
+    skipped+=("the study reports (tamerbench report --each failed)")
+  fi
+fi
 report reports/paper "$root/paper-seq-mc" "$root/paper-seq-cp" "$root/paper-sim-mc" "$root/paper-sim-cp"
 report reports/paper-calibrated "$root/paper-seq-mc" "$root/paper-seq-cp-expert" \
   "$root/paper-sim-mc-h2-30" "$root/paper-sim-cp-expert-30"
