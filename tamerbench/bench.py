@@ -5,8 +5,10 @@ call (so numba's compile or cache load is excluded) and report steps/s of the wh
 Compile time is measured once for the run loop as a whole, not per row: a fresh
 subprocess whose numba cache directory is empty runs one episode of every measured
 configuration (``compile_s``), and a second fresh subprocess does the same with that
-now-warm cache (``load_s``); every compiled row carries these two numbers. The
-pure-Python row runs
+now-warm cache (``load_s``); every compiled row carries these two numbers. The two
+subprocesses run while this process measures the rows (on another core) when this
+process's own cache already holds the run loop; otherwise the compiled rows wait for them
+and load what they compiled. The pure-Python row runs
 the same source under ``NUMBA_DISABLE_JIT=1`` in a subprocess; the gymnasium row is a
 plain Python SARSA(lambda) loop over ``gymnasium.make`` with numpy features, the usual
 way such experiments are written, for comparison.
@@ -19,6 +21,7 @@ import os
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -113,14 +116,59 @@ def compile_times(names: list[str]) -> dict[str, float]:
     compiled code then joins this process's cache folder, so a first ``bench`` compiles
     once, not twice.
     """
+    job = _CompileJob(names)
+    job.start()
+    return job.join()
+
+
+class _CompileJob:
+    """:func:`compile_times`' two subprocesses in a thread, so that rows can run meanwhile."""
+
+    def __init__(self, names: list[str]) -> None:
+        self.names = names
+        self.cache = tempfile.TemporaryDirectory()
+        self.result: dict[str, float] = {}
+        self.error: BaseException | None = None
+        self.thread = threading.Thread(target=self._run, daemon=True)
+
+    def _run(self) -> None:
+        try:
+            env = dict(os.environ, NUMBA_CACHE_DIR=self.cache.name)
+            cold = _child(self.names, 1, env)
+            warm = _child(self.names, 1, env)
+            self.result = {"compile_s": cold["seconds"], "load_s": warm["seconds"]}
+        except BaseException as exc:  # re-raised in join()
+            self.error = exc
+
+    def start(self) -> None:
+        self.thread.start()
+
+    def join(self) -> dict[str, float]:
+        """Wait for both subprocesses; their cache joins this process's; the two times."""
+        from tamerbench.base import numba_cache as _numba_cache
+
+        self.thread.join()
+        try:
+            if self.error is not None:
+                raise self.error
+            _numba_cache.adopt(Path(self.cache.name))  # rows load it instead of compiling
+        finally:
+            self.cache.cleanup()
+        return self.result
+
+
+#: The index file of the run loop's entry point in numba's cache (as called from Python).
+_LOOP_INDEX = "*/loop._run_episodes__from_python-*.nbi"
+
+
+def loop_cached() -> bool:
+    """Whether this process's numba cache folder holds the run loop (it then loads, not compiles).
+
+    The index file's presence; a stale one (other source times) only costs a compile.
+    """
     from tamerbench.base import numba_cache as _numba_cache
 
-    with tempfile.TemporaryDirectory() as cache:
-        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
-        cold = _child(names, 1, env)
-        warm = _child(names, 1, env)
-        _numba_cache.adopt(Path(cache))  # the rows below load it instead of compiling again
-    return {"compile_s": cold["seconds"], "load_s": warm["seconds"]}
+    return any(_numba_cache.folder().glob(_LOOP_INDEX))
 
 
 def pure_python(name: str = PURE_PYTHON, episodes: int = 2) -> dict[str, float]:
@@ -190,10 +238,26 @@ def bench(only: list[str] | None = None, quick: bool = False,
     """Measure every (or the named) configuration; returns one row per configuration.
 
     ``compile_time=False`` leaves out the two subprocesses of :func:`compile_times` (the
-    compiled rows then have no ``compile_s`` and ``load_s``).
+    compiled rows then have no ``compile_s`` and ``load_s``). With them, the rows that need
+    no compiled code run while they do, and the compiled rows too when this process's
+    cache already holds the run loop (:func:`loop_cached`); otherwise the compiled rows
+    wait and load what the subprocesses compiled.
     """
     names = [n for n in CONFIGS if not only or n in only]
-    compiled = compile_times(names) if names and compile_time else {}
+    job = _CompileJob(names) if names and compile_time else None
+    if job is not None:
+        job.start()
+    compiled: dict[str, float] = {}
+    extra: dict[str, dict[str, Any]] = {}
+    if not only or PURE_PYTHON in only:
+        extra["pure"] = {"name": PURE_PYTHON, "label": CONFIGS[PURE_PYTHON][0],
+                         "path": "pure-python (NUMBA_DISABLE_JIT=1)", **pure_python()}
+    if not only or "gymnasium-loop" in only:
+        loop = gymnasium_loop(5000 if quick else 20000)
+        extra["gym"] = {"name": "gymnasium-loop", "label": "Python loop over gymnasium.make, "
+                        "numpy 8×8 RBFs", "path": "python", **loop}
+    if job is not None and not loop_cached():
+        compiled, job = job.join(), None
     rows = []
     for name in names:
         label, spec = CONFIGS[name]
@@ -201,19 +265,15 @@ def bench(only: list[str] | None = None, quick: bool = False,
             spec = replace(spec, episodes=max(2, spec.episodes // 5))
         row = {"name": name, "label": label, "path": "compiled"}
         row.update(measure(spec, repeats=1 if quick else 3))
-        row.update(compiled)
         rows.append(row)
-    if not only or PURE_PYTHON in only:
-        rows.append({"name": PURE_PYTHON, "label": CONFIGS[PURE_PYTHON][0],
-                     "path": "pure-python (NUMBA_DISABLE_JIT=1)", **pure_python()})
-    if not only or "gymnasium-loop" in only:
-        loop = gymnasium_loop(5000 if quick else 20000)
-        rows.append({"name": "gymnasium-loop", "label": "Python loop over gymnasium.make, "
-                     "numpy 8×8 RBFs", "path": "python", **loop})
     if not only or "knn-query-10k" in only:
-        rows.append({"name": "knn-query-10k", "label": "k-NN Ĥ prediction, cart pole, 10,000 "
-                     "samples (queries/s)", "path": "compiled", **knn_query_cost()})
-    return rows
+        extra["knn"] = {"name": "knn-query-10k", "label": "k-NN Ĥ prediction, cart pole, "
+                        "10,000 samples (queries/s)", "path": "compiled", **knn_query_cost()}
+    if job is not None:
+        compiled = job.join()
+    for row in rows:
+        row.update(compiled)
+    return rows + [extra[k] for k in ("pure", "gym", "knn") if k in extra]
 
 
 def format_table(rows: list[dict[str, Any]]) -> str:

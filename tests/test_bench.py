@@ -31,25 +31,41 @@ def test_cart_pole_knn_rows_exist_and_use_knn():
         assert spec.trainer.preset == "typical" and spec.train_episodes > 0
 
 
-def test_compile_is_measured_once_for_all_rows(monkeypatch, tmp_path):
-    calls = []
-    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "user"))
+def _fake_children(calls, compiled_marker=True, gate=None):
+    """A stand-in for ``bench._child``: the compile processes are recorded in ``calls``."""
 
     def fake_child(names, episodes, env):
+        if env.get("NUMBA_DISABLE_JIT") == "1":  # the pure-Python row
+            return {"steps": 10, "seconds": 1.0, "total": 1.0}
+        if gate is not None:
+            assert gate.wait(60), "the rows did not run while the compile processes did"
         calls.append((tuple(names), episodes, env.get("NUMBA_CACHE_DIR")))
-        if len(calls) == 1:  # the cold process compiles into its empty cache
+        if len(calls) == 1 and compiled_marker:  # the cold process compiles into its cache
             (Path(env["NUMBA_CACHE_DIR"]) / "mod" / "f.nbi").parent.mkdir()
             (Path(env["NUMBA_CACHE_DIR"]) / "mod" / "f.nbi").write_text("compiled")
         return {"steps": 10, "seconds": 3.0 if len(calls) == 1 else 0.5, "total": 4.0}
 
-    monkeypatch.setattr(bench, "_child", fake_child)
-    monkeypatch.setattr(bench, "measure", lambda spec, repeats: {
-        "steps_per_s": 1.0, "median_steps_per_s": 1.0, "steps": 1})
+    return fake_child
+
+
+def test_compile_is_measured_once_for_all_rows(monkeypatch, tmp_path):
+    calls = []
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "user"))
+    monkeypatch.setattr(bench, "_child", _fake_children(calls))
+    measured = []
+
+    def fake_measure(spec, repeats):
+        # an empty cache of its own: the compiled rows wait for the compile processes
+        measured.append(len(calls))
+        return {"steps_per_s": 1.0, "median_steps_per_s": 1.0, "steps": 1}
+
+    monkeypatch.setattr(bench, "measure", fake_measure)
     names = ["mc-sarsa-8x8", "cp-sarsa-8^4", "cp-sim-ab-knn-8^4"]
     rows = bench.bench(names)
     assert [r["name"] for r in rows] == names + ["mc-sarsa-8x8"]  # and the pure-Python row
+    assert measured == [2, 2, 2]
     # one cold and one warm process, each running every measured configuration, same cache
-    assert [c[0] for c in calls[:2]] == [tuple(names)] * 2
+    assert [c[0] for c in calls] == [tuple(names)] * 2
     assert calls[0][2] == calls[1][2] is not None
     assert calls[0][2] != str(tmp_path / "user")
     # what the cold process compiled joined this process's cache: the rows load it
@@ -58,6 +74,27 @@ def test_compile_is_measured_once_for_all_rows(monkeypatch, tmp_path):
     assert all((r["compile_s"], r["load_s"]) == (3.0, 0.5) for r in compiled)
     assert all(ROW_FIELDS <= set(r) for r in compiled)
     assert {"name", "label", "path", "steps_per_s", "steps"} <= set(rows[-1])
+
+
+def test_rows_run_beside_the_compile_processes_when_the_loop_is_cached(monkeypatch, tmp_path):
+    import threading
+
+    user = tmp_path / "user"
+    (user / "engine_x").mkdir(parents=True)
+    (user / "engine_x" / "loop._run_episodes__from_python-1.py311.nbi").write_text("index")
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(user))
+    assert bench.loop_cached()
+    calls, gate = [], threading.Event()
+    monkeypatch.setattr(bench, "_child", _fake_children(calls, gate=gate))
+
+    def fake_measure(spec, repeats):
+        gate.set()  # the compile processes may only finish once a row has been measured
+        return {"steps_per_s": 1.0, "median_steps_per_s": 1.0, "steps": 1}
+
+    monkeypatch.setattr(bench, "measure", fake_measure)
+    rows = bench.bench(["cp-sarsa-8^4"])
+    assert len(calls) == 2
+    assert (rows[0]["compile_s"], rows[0]["load_s"]) == (3.0, 0.5)
 
 
 def test_no_compile_leaves_compile_fields_out(monkeypatch):

@@ -163,9 +163,10 @@ def elig_beta(el: Eligibility, idx: np.ndarray, val: np.ndarray, k: int, cs: flo
     """
     num = 0.0
     den = 0.0
+    off = np.uint64(offset)  # unsigned: no check for negative indices
     for j in range(k):
         f = val[j]
-        num += el.raw[offset + idx[j]] * f
+        num += el.raw[off + np.uint64(idx[j])] * f
         den += f
     if den <= 0.0:
         return 0.0
@@ -180,8 +181,9 @@ def elig_train(el: Eligibility, idx: np.ndarray, val: np.ndarray, k: int, a: flo
     """Trained step: e_i <- min(1, e_i + a * f_n,i) on the active features (f_n as above)."""
     s = el.scale[0]
     inv = 1.0 / s
+    off = np.uint64(offset)  # unsigned: no check for negative indices
     for j in range(k):
-        i = offset + idx[j]
+        i = off + np.uint64(idx[j])
         el.raw[i] = min(1.0, s * el.raw[i] + a * val[j]) * inv
 
 

@@ -159,7 +159,7 @@ def _expand(n: int, cutoff: float, g: np.ndarray, a: int, size: int, src_idx: np
     kept ones (so ``dst`` needs room for ``count * size`` entries, which ``max_active``
     bounds).
     """
-    out = 0
+    out = np.uint64(0)  # unsigned: no check for negative indices on the stores
     for j in range(count):
         base = src_idx[j] * n + a
         p = src_val[j]
@@ -167,8 +167,8 @@ def _expand(n: int, cutoff: float, g: np.ndarray, a: int, size: int, src_idx: np
             v = p * g[k]
             dst_idx[out] = base + k
             dst_val[out] = v
-            out += v >= cutoff
-    return out
+            out += np.uint64(v >= cutoff)
+    return np.int64(out)
 
 
 @kernel
@@ -178,11 +178,11 @@ def sa_value(rbf: RBF, w: np.ndarray, action: int, idx: np.ndarray, val: np.ndar
 
     Summed in feature order, then the bias term: the same bits as :func:`sa_values`.
     """
-    offset = action * rbf.block
+    offset = np.uint64(action * rbf.block)  # unsigned: no check for negative indices
     total = 0.0
     for j in range(k):
-        total += w[offset + idx[j]] * val[j]
-    return total + w[offset + rbf.n_state] * rbf.bias
+        total += w[offset + np.uint64(idx[j])] * val[j]
+    return total + w[action * rbf.block + rbf.n_state] * rbf.bias
 
 
 @kernel
@@ -199,13 +199,14 @@ def sa_values(rbf: RBF, w: np.ndarray, n_actions: int, idx: np.ndarray, val: np.
             out[a] = sa_value(rbf, w, a, idx, val, k)
         return
     three = n_actions == 3  # loop-invariant: the compiler makes one loop per case
+    o1, o2 = np.uint64(b), np.uint64(2 * b)
     t0 = t1 = t2 = 0.0
     for m in range(k):
-        j, v = idx[m], val[m]
+        j, v = np.uint64(idx[m]), val[m]  # unsigned: no check for negative indices
         t0 += w[j] * v
-        t1 += w[b + j] * v
+        t1 += w[o1 + j] * v
         if three:
-            t2 += w[2 * b + j] * v
+            t2 += w[o2 + j] * v
     out[0] = t0 + w[jb] * bias
     out[1] = t1 + w[b + jb] * bias
     if three:

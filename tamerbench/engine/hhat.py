@@ -70,10 +70,10 @@ def linear_update(rbf: RBF, w: np.ndarray, action: int, idx: np.ndarray, val: np
     """
     error = label - sa_value(rbf, w, action, idx, val, k)
     step = lr * error
-    offset = action * rbf.block
+    offset = np.uint64(action * rbf.block)  # unsigned: no check for negative indices
     for j in range(k):
-        w[offset + idx[j]] += step * val[j]
-    w[offset + rbf.n_state] += step * rbf.bias
+        w[offset + np.uint64(idx[j])] += step * val[j]
+    w[action * rbf.block + rbf.n_state] += step * rbf.bias
     return error
 
 
