@@ -157,18 +157,23 @@ class _CompileJob:
         return self.result
 
 
-#: The index file of the run loop's entry point in numba's cache (as called from Python).
-_LOOP_INDEX = "*/loop._run_episodes__from_python-*.nbi"
-
-
 def loop_cached() -> bool:
-    """Whether this process's numba cache folder holds the run loop (it then loads, not compiles).
+    """Whether this process's numba cache holds the run loop for this source (it then loads).
 
-    The index file's presence; a stale one (other source times) only costs a compile.
+    Reads the cache index of the loop's entry point as called from Python
+    (``_run_episodes``' twin, :mod:`tamerbench.base.jit`), which numba keeps only while the
+    source file is unchanged. Any failure counts as not cached (the rows then wait).
     """
-    from tamerbench.base import numba_cache as _numba_cache
+    try:
+        from numba.core.caching import FunctionCache
 
-    return any(_numba_cache.folder().glob(_LOOP_INDEX))
+        from tamerbench.base.jit import _renamed
+        from tamerbench.engine import loop
+
+        fn = _renamed(loop._run_episodes.py_func, "__from_python")
+        return bool(FunctionCache(fn)._cache_file._load_index())
+    except Exception:
+        return False
 
 
 def pure_python(name: str = PURE_PYTHON, episodes: int = 2) -> dict[str, float]:

@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from numba.core import config as numba_config
 
 from tamerbench import bench
 
@@ -79,11 +80,8 @@ def test_compile_is_measured_once_for_all_rows(monkeypatch, tmp_path):
 def test_rows_run_beside_the_compile_processes_when_the_loop_is_cached(monkeypatch, tmp_path):
     import threading
 
-    user = tmp_path / "user"
-    (user / "engine_x").mkdir(parents=True)
-    (user / "engine_x" / "loop._run_episodes__from_python-1.py311.nbi").write_text("index")
-    monkeypatch.setenv("NUMBA_CACHE_DIR", str(user))
-    assert bench.loop_cached()
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "user"))
+    monkeypatch.setattr(bench, "loop_cached", lambda: True)
     calls, gate = [], threading.Event()
     monkeypatch.setattr(bench, "_child", _fake_children(calls, gate=gate))
 
@@ -95,6 +93,17 @@ def test_rows_run_beside_the_compile_processes_when_the_loop_is_cached(monkeypat
     rows = bench.bench(["cp-sarsa-8^4"])
     assert len(calls) == 2
     assert (rows[0]["compile_s"], rows[0]["load_s"]) == (3.0, 0.5)
+
+
+@pytest.mark.skipif(numba_config.DISABLE_JIT, reason="numba's cache needs compiled code")
+def test_loop_cached_reads_numba_s_index(monkeypatch, tmp_path):
+    from tamerbench.engine.loop import run
+    from tamerbench.spec import RunSpec, SarsaParams
+
+    run(RunSpec(task="mountain_car", episodes=1, sarsa=SarsaParams(rbf_per_dim=4)))
+    assert bench.loop_cached()  # the run loaded or compiled the loop into the cache
+    monkeypatch.setattr(numba_config, "CACHE_DIR", str(tmp_path))  # an empty cache
+    assert not bench.loop_cached()
 
 
 def test_no_compile_leaves_compile_fields_out(monkeypatch):
