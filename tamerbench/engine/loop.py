@@ -456,7 +456,7 @@ def _begin(cfg: LoopConfig, tech: int, rbf: RBF, lr: Learner, md: Model, inf: In
                     last_reward=0.0)
 
 
-@kernel(inline="always")  # one call site, in _run_episodes (Python calls its twin)
+@kernel
 def _step(cfg: LoopConfig, tech: int, rbf: RBF, lr: Learner, md: Model, fb: Feedback,
           inf: Influence, cur: Work, nxt: Work, p: Progress, epsilon: float, beta_ep: float,
           training: bool, rng_env: np.random.Generator, rng_agent: np.random.Generator,
@@ -617,40 +617,35 @@ def _end_phase1(cfg: LoopConfig, hu: Human, rs: RunState) -> None:
 # ----------------------------------------------------------------------------- the run
 
 
+@kernel(inline="always")
+def _train_phase(cfg: LoopConfig, rbf: RBF, lr: Learner, hu: Human, cur: Work, nxt: Work,
+                 rs: RunState, rng_train: np.random.Generator,
+                 rng_trainer: np.random.Generator) -> None:
+    """Sequential phase 1: the trainer trains a TAMER-only agent; not counted (§3)."""
+    for ep in range(cfg.train_episodes):
+        p = _begin_phase1(cfg, rbf, lr, hu, cur, rs, rng_train, ep == 0)
+        p = _episode(cfg, combine.TAMER, rbf, lr, hu.model, hu.feedback, hu.influence, cur,
+                     nxt, p, 0.0, 0.0, cfg.train_episodes > 0, rng_train, rng_train, rng_trainer,
+                     ep + 1)  # training on: a run-time True (a literal compiles _episode twice)
+        _end_phase1_episode(rs, p)
+    _end_phase1(cfg, hu, rs)
+
+
 @kernel
 def _run_episodes(cfg: LoopConfig, rbf: RBF, lr: Learner, hu: Human, cur: Work, nxt: Work,
                   rec: Records, rs: RunState, rng_env: np.random.Generator,
                   rng_agent: np.random.Generator, rng_trainer: np.random.Generator,
                   rng_train: np.random.Generator) -> None:
-    """All episodes of a run, compiled; fills ``rec``.
-
-    Sequential phase 1 first (the trainer trains a TAMER-only agent on the training
-    stream, greedy, not counted; §3), then the counted episodes. Both go through the one
-    call of :func:`_episode` below, so :func:`_step` is compiled once, here.
-    """
-    n1 = cfg.train_episodes if cfg.mode == SEQUENTIAL else 0
-    for e in range(n1 + cfg.episodes):
-        phase1 = e < n1
-        ep = e - n1  # the counted episode (0-based) when not in phase 1
-        if phase1:
-            p = _begin_phase1(cfg, rbf, lr, hu, cur, rs, rng_train, e == 0)
-            tech, epsilon, beta, training, r_env, r_agent, number = (
-                combine.TAMER, 0.0, 0.0, n1 > 0, rng_train, rng_train, e + 1)
-        else:
-            if ep == 0:
-                if cfg.mode == SEQUENTIAL:
-                    _end_phase1(cfg, hu, rs)
-                _start_counted(cfg, hu, rs)
-            p = _begin_counted(cfg, rbf, lr, hu, cur, rs, rng_env, rng_agent, ep)
-            tech, epsilon, beta, training, r_env, r_agent, number = (
-                cfg.technique, rs.epsilon[0], rs.beta[0], _in_window(cfg, ep), rng_env,
-                rng_agent, ep + 1)
-        p = _episode(cfg, tech, rbf, lr, hu.model, hu.feedback, hu.influence, cur, nxt, p,
-                     epsilon, beta, training, r_env, r_agent, rng_trainer, number)
-        if phase1:
-            _end_phase1_episode(rs, p)
-        else:
-            _end_counted(cfg, lr, hu, rec, rs, ep, p)
+    """All episodes of a run, compiled; fills ``rec``."""
+    if cfg.mode == SEQUENTIAL:
+        _train_phase(cfg, rbf, lr, hu, cur, nxt, rs, rng_train, rng_trainer)
+    _start_counted(cfg, hu, rs)
+    for ep in range(cfg.episodes):
+        p = _begin_counted(cfg, rbf, lr, hu, cur, rs, rng_env, rng_agent, ep)
+        p = _episode(cfg, cfg.technique, rbf, lr, hu.model, hu.feedback, hu.influence, cur,
+                     nxt, p, rs.epsilon[0], rs.beta[0], _in_window(cfg, ep), rng_env,
+                     rng_agent, rng_trainer, ep + 1)
+        _end_counted(cfg, lr, hu, rec, rs, ep, p)
 
 
 @kernel(inline="always")
