@@ -41,6 +41,7 @@ from tamerbench.base import numba_cache as _numba_cache
 
 _numba_cache.configure()  # before any compiled function is defined
 
+import numpy as np  # noqa: E402
 from numba import njit  # noqa: E402
 from numba.core import config  # noqa: E402
 from numba.core.registry import CPUDispatcher  # noqa: E402
@@ -87,6 +88,18 @@ def kernel(fn: Callable[..., Any] | None = None, **options: Any) -> Any:
         return disp
 
     return wrap if fn is None else wrap(fn)
+
+
+def _same(i: Any) -> Any:
+    return i
+
+
+#: ``unsigned(i)``: an array index as an unsigned integer. Numba emits no fix-up for
+#: negative indices (Python's wraparound: a compare and an add per access) when an index
+#: is unsigned, which made the feature loops about a third faster. Under
+#: ``NUMBA_DISABLE_JIT=1`` it returns ``i`` itself (numpy's scalar conversion would only
+#: cost time); the indices, and so the results, are the same either way.
+unsigned: Callable[[Any], Any] = _same if config.DISABLE_JIT else np.uint64
 
 
 def runtime(fn: Callable[..., Any]) -> Any:

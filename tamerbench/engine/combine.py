@@ -26,7 +26,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from tamerbench.base.jit import kernel, runtime
+from tamerbench.base.jit import kernel, runtime, unsigned
 from tamerbench.engine.sarsa import argmax_ties, egreedy
 from tamerbench.spec import TECHNIQUES
 
@@ -163,10 +163,10 @@ def elig_beta(el: Eligibility, idx: np.ndarray, val: np.ndarray, k: int, cs: flo
     """
     num = 0.0
     den = 0.0
-    off = np.uint64(offset)  # unsigned: no check for negative indices
+    off = unsigned(offset)  # unsigned: no check for negative indices
     for j in range(k):
         f = val[j]
-        num += el.raw[off + np.uint64(idx[j])] * f
+        num += el.raw[off + unsigned(idx[j])] * f
         den += f
     if den <= 0.0:
         return 0.0
@@ -181,9 +181,9 @@ def elig_train(el: Eligibility, idx: np.ndarray, val: np.ndarray, k: int, a: flo
     """Trained step: e_i <- min(1, e_i + a * f_n,i) on the active features (f_n as above)."""
     s = el.scale[0]
     inv = 1.0 / s
-    off = np.uint64(offset)  # unsigned: no check for negative indices
+    off = unsigned(offset)  # unsigned: no check for negative indices
     for j in range(k):
-        i = off + np.uint64(idx[j])
+        i = off + unsigned(idx[j])
         el.raw[i] = min(1.0, s * el.raw[i] + a * val[j]) * inv
 
 

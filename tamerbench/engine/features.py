@@ -25,7 +25,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from tamerbench.base.jit import kernel
+from tamerbench.base.jit import kernel, unsigned
 
 
 class RBF(NamedTuple):
@@ -159,7 +159,7 @@ def _expand(n: int, cutoff: float, g: np.ndarray, a: int, size: int, src_idx: np
     kept ones (so ``dst`` needs room for ``count * size`` entries, which ``max_active``
     bounds).
     """
-    out = np.uint64(0)  # unsigned: no check for negative indices on the stores
+    out = unsigned(0)  # unsigned: no check for negative indices on the stores
     for j in range(count):
         base = src_idx[j] * n + a
         p = src_val[j]
@@ -167,7 +167,7 @@ def _expand(n: int, cutoff: float, g: np.ndarray, a: int, size: int, src_idx: np
             v = p * g[k]
             dst_idx[out] = base + k
             dst_val[out] = v
-            out += np.uint64(v >= cutoff)
+            out += unsigned(v >= cutoff)
     return np.int64(out)
 
 
@@ -178,10 +178,10 @@ def sa_value(rbf: RBF, w: np.ndarray, action: int, idx: np.ndarray, val: np.ndar
 
     Summed in feature order, then the bias term: the same bits as :func:`sa_values`.
     """
-    offset = np.uint64(action * rbf.block)  # unsigned: no check for negative indices
+    offset = unsigned(action * rbf.block)  # unsigned: no check for negative indices
     total = 0.0
     for j in range(k):
-        total += w[offset + np.uint64(idx[j])] * val[j]
+        total += w[offset + unsigned(idx[j])] * val[j]
     return total + w[action * rbf.block + rbf.n_state] * rbf.bias
 
 
@@ -199,10 +199,10 @@ def sa_values(rbf: RBF, w: np.ndarray, n_actions: int, idx: np.ndarray, val: np.
             out[a] = sa_value(rbf, w, a, idx, val, k)
         return
     three = n_actions == 3  # loop-invariant: the compiler makes one loop per case
-    o1, o2 = np.uint64(b), np.uint64(2 * b)
+    o1, o2 = unsigned(b), unsigned(2 * b)
     t0 = t1 = t2 = 0.0
     for m in range(k):
-        j, v = np.uint64(idx[m]), val[m]  # unsigned: no check for negative indices
+        j, v = unsigned(idx[m]), val[m]  # unsigned: no check for negative indices
         t0 += w[j] * v
         t1 += w[o1 + j] * v
         if three:

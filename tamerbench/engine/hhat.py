@@ -30,7 +30,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from tamerbench.base.jit import kernel
+from tamerbench.base.jit import kernel, unsigned
 from tamerbench.engine.features import RBF, sa_value, sa_values
 from tamerbench.spec import HHAT_KINDS
 
@@ -70,9 +70,9 @@ def linear_update(rbf: RBF, w: np.ndarray, action: int, idx: np.ndarray, val: np
     """
     error = label - sa_value(rbf, w, action, idx, val, k)
     step = lr * error
-    offset = np.uint64(action * rbf.block)  # unsigned: no check for negative indices
+    offset = unsigned(action * rbf.block)  # unsigned: no check for negative indices
     for j in range(k):
-        w[offset + np.uint64(idx[j])] += step * val[j]
+        w[offset + unsigned(idx[j])] += step * val[j]
     w[action * rbf.block + rbf.n_state] += step * rbf.bias
     return error
 

@@ -23,7 +23,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from tamerbench.base.jit import kernel, runtime
+from tamerbench.base.jit import kernel, runtime, unsigned
 
 REPLACING = 0
 ACCUMULATING = 1
@@ -75,10 +75,10 @@ def q_parts(lr: Learner, block: int, n_state: int, bias: float, action: int,
     Summed in feature order, then the bias term: the same bits as :func:`q_values_slopes`.
     """
     u, c = lr.u, lr.c
-    off = np.uint64(action * block)
+    off = unsigned(action * block)
     su = sc = 0.0
     for m in range(k):
-        j = off + np.uint64(idx[m])
+        j = off + unsigned(idx[m])
         su += u[j] * val[m]
         sc += c[j] * val[m]
     jb = action * block + n_state
@@ -117,10 +117,10 @@ def q_values_slopes(lr: Learner, block: int, n_state: int, bias: float, n_action
             _store(out, slope, a, q_parts(lr, block, n_state, bias, a, idx, val, k), s)
         return
     three = n_actions == 3  # loop-invariant: the compiler makes one loop per case
-    o1, o2 = np.uint64(block), np.uint64(2 * block)
+    o1, o2 = unsigned(block), unsigned(2 * block)
     u0 = u1 = u2 = c0 = c1 = c2 = 0.0
     for m in range(k):
-        j, v = np.uint64(idx[m]), val[m]  # unsigned: no check for negative indices
+        j, v = unsigned(idx[m]), val[m]  # unsigned: no check for negative indices
         u0 += u[j] * v
         c0 += c[j] * v
         u1 += u[o1 + j] * v
@@ -147,17 +147,17 @@ def raise_traces(lr: Learner, block: int, n_state: int, bias: float, action: int
                  idx: np.ndarray, val: np.ndarray, k: int, mode: int) -> None:
     """Raise the traces of (s, action)'s active features and its bias feature."""
     u, c, s, p = lr.u, lr.c, lr.scalars[0], lr.scalars[1]
-    off = np.uint64(action * block)
+    off = unsigned(action * block)
     inv = 1.0 / p
     accumulate = mode == ACCUMULATING
     for m in range(k):
-        _raise(u, c, off + np.uint64(idx[m]), val[m] * inv, s, accumulate)
+        _raise(u, c, off + unsigned(idx[m]), val[m] * inv, s, accumulate)
     if bias != 0.0:
-        _raise(u, c, off + np.uint64(n_state), bias * inv, s, accumulate)
+        _raise(u, c, off + unsigned(n_state), bias * inv, s, accumulate)
 
 
 @kernel(inline="always")
-def _raise(u: np.ndarray, c: np.ndarray, j: np.uint64, x: float, s: float,
+def _raise(u: np.ndarray, c: np.ndarray, j: int, x: float, s: float,
            accumulate: bool) -> None:
     """Raise trace coefficient ``c[j]`` by ``x`` (replace: to at least ``x``), keeping ``w[j]``."""
     new = c[j] + x if accumulate else max(c[j], x)
