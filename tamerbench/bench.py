@@ -158,22 +158,10 @@ class _CompileJob:
 
 
 def loop_cached() -> bool:
-    """Whether this process's numba cache holds the run loop for this source (it then loads).
+    """Whether this process's numba cache holds the run loop (see `engine.loop.loop_cached`)."""
+    from tamerbench.engine.loop import loop_cached as _cached
 
-    Reads the cache index of the loop's entry point as called from Python
-    (``_run_episodes``' twin, :mod:`tamerbench.base.jit`), which numba keeps only while the
-    source file is unchanged. Any failure counts as not cached (the rows then wait).
-    """
-    try:
-        from numba.core.caching import FunctionCache
-
-        from tamerbench.base.jit import _renamed
-        from tamerbench.engine import loop
-
-        fn = _renamed(loop._run_episodes.py_func, "__from_python")
-        return bool(FunctionCache(fn)._cache_file._load_index())
-    except Exception:
-        return False
+    return _cached()
 
 
 def pure_python(name: str = PURE_PYTHON, episodes: int = 2) -> dict[str, float]:

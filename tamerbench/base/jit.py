@@ -90,6 +90,24 @@ def kernel(fn: Callable[..., Any] | None = None, **options: Any) -> Any:
     return wrap if fn is None else wrap(fn)
 
 
+def cached_from_python(disp: Any) -> bool:
+    """Whether numba's disk cache holds kernel ``disp``'s Python twin for this source.
+
+    Reads the twin's cache index, which numba keeps only while the source file is
+    unchanged (a call would then load, not compile). False under ``NUMBA_DISABLE_JIT`` and
+    on any failure.
+    """
+    if config.DISABLE_JIT:
+        return False
+    try:
+        from numba.core.caching import FunctionCache
+
+        twin = FunctionCache(_renamed(disp.py_func, "__from_python"))
+        return bool(twin._cache_file._load_index())
+    except Exception:
+        return False
+
+
 def _same(i: Any) -> Any:
     return i
 

@@ -35,7 +35,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from tamerbench.base.jit import kernel, runtime
+from tamerbench.base.jit import cached_from_python, kernel, runtime
 from tamerbench.engine import combine, hhat, sarsa
 from tamerbench.engine.credit import (
     NOT_READY,
@@ -1079,6 +1079,11 @@ def _q_table(rbf: RBF, lr: Learner, n_actions: int, points: np.ndarray) -> np.nd
         k = rbf_active(rbf, points[i], idx, val)
         q_values(lr, rbf.block, rbf.n_state, rbf.bias, n_actions, idx, val, k, out[i])
     return out
+
+
+def loop_cached() -> bool:
+    """Whether numba's cache holds the run loop for this source (a run loads, not compiles)."""
+    return cached_from_python(_run_episodes)
 
 
 def warm_cache(specs: Iterable[RunSpec]) -> int:
