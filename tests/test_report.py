@@ -240,6 +240,26 @@ def test_robustness_figure_is_drawn_for_the_shipped_robustness_study(robustness)
     assert len(sarsa) == 2 and sarsa["trainer_mistake"].notna().all()  # recorded (run identity)
 
 
+@pytest.mark.slow
+def test_no_robustness_figure_for_a_trainer_field_that_only_the_preset_sets(tmp_path):
+    """sim-cp-cause-ab varies the preset (typical, expert-cp, ideal), so every resolved
+    trainer field differs between the preset facets but none varies within one: no
+    robustness figure (it would be empty panels), while c_s, swept within each, is drawn."""
+    from tamerbench.report import claims
+    from tamerbench.report.render import context, load_results
+
+    subs = {r"^runs = \d+": "runs = 1", r"^episodes = \d+": "episodes = 4",
+            r"^train_episodes = \d+": "train_episodes = 2"}
+    src = _run_reduced(tmp_path, "sim-cp-cause-ab", subs)
+    out = tmp_path / "report"
+    assert cli.main(["report", str(src), "--out", str(out)]) == 0
+    episodes, manifests, _ = load_results([src])
+    assert "trainer_attend" in claims.robustness_axes(context(episodes, manifests[0]).runs)
+    figs = {p.name for p in (out / "figures").iterdir()}
+    assert not any(f.startswith("robust_trainer_") for f in figs), sorted(figs)
+    assert "sensitivity_cs_cart_pole.png" in figs
+
+
 SIM_EXTRA = """
 [[conditions]]
 technique = "action_biasing"

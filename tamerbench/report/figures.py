@@ -356,8 +356,15 @@ def sensitivity(summary: pd.DataFrame, values: Mapping[tuple, np.ndarray], param
             ax.set(xlabel=param, ylabel=f"{label}\n(mean, 95% CI; dots: runs)",
                    title=f"{facet}: {label}" if facet else label)
             _x_axis(ax, xs, log)
-            if i == 0 and j == len(facets) - 1:
-                ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), frameon=False)
+    # one legend for every panel's lines, right of the top-right panel (whose own facet
+    # may have no line of its own)
+    handles: dict[str, Any] = {}
+    for ax in axes.flat:
+        for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
+            handles.setdefault(lab, h)
+    if handles:
+        axes[0, -1].legend(list(handles.values()), list(handles), loc="upper left",
+                           bbox_to_anchor=(1.02, 1.0), frameon=False)
     fig.suptitle(title, fontsize=10, y=1 - 0.08 / height, va="top")
     return fig
 

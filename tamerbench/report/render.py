@@ -497,13 +497,20 @@ def _sensitivity(doc: Doc, ctx: Context, task: str) -> None:
     axes += [(p, "trainer robustness") for p in claims.robustness_axes(runs)]
     if not axes:
         return
-    doc.heading(3, f"{ctx.prefix}Sensitivity and robustness")
     mixed = runs["mode"].nunique() > 1
     series = runs["technique"] + (" (" + runs["mode"] + ")" if mixed else "")
     runs = runs.assign(series=series, facet=_facet(runs))
     facets = sorted(f for f in runs["facet"].unique() if f) or [""]
+    # a parameter is drawn only where it varies within a facet's series: one that varies
+    # only between facets (a trainer field set by each facet's preset) has no line to draw
+    swept_by = {p: runs.groupby(["facet", "series"])[p].transform("nunique") > 1
+                for p, _ in axes}
+    axes = [(p, kind) for p, kind in axes if swept_by[p].any()]
+    if not axes:
+        return
+    doc.heading(3, f"{ctx.prefix}Sensitivity and robustness")
     for param, kind in axes:
-        swept = runs.groupby(["facet", "series"])[param].transform("nunique") > 1
+        swept = swept_by[param]
         shown = runs[swept | runs["technique"].isin(claims.BASELINES)]
         shown = _spread_baselines(shown, facets)
         summ = stats.summarize(shown, by=["facet", "series", "technique", param])
