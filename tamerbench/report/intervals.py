@@ -182,7 +182,7 @@ def profile_band(values: Sequence[float], taus: Sequence[float], rng: np.random.
                  n_resamples: int = N_RESAMPLES, confidence: float = 0.95
                  ) -> tuple[np.ndarray, np.ndarray]:
     """Percentile bootstrap band of the performance profile (resamples x taus at once)."""
-    from tamerbench.report.stats import _counts
+    from tamerbench.report.stats import resample_counts
 
     x, t = np.asarray(values, dtype=float), np.asarray(taus, dtype=float)
     idx = rng.integers(0, x.size, (n_resamples, x.size))
@@ -190,7 +190,7 @@ def profile_band(values: Sequence[float], taus: Sequence[float], rng: np.random.
     # the draws in sorted order, read at each tau's rank.
     order = np.argsort(x, kind="stable")
     cum = np.zeros((n_resamples, x.size + 1))
-    np.cumsum(_counts(idx, x.size)[:, order], axis=1, out=cum[:, 1:])
+    np.cumsum(resample_counts(idx, x.size)[:, order], axis=1, out=cum[:, 1:])
     at_most = cum[:, np.searchsorted(x[order], t, side="right")]
     return _percentile((x.size - at_most) / x.size, confidence)
 

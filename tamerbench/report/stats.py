@@ -354,7 +354,7 @@ def a12_bootstrap(a: Sequence[float], b: Sequence[float], rng: np.random.Generat
     n1, n2 = a.size, b.size
     ia = rng.integers(0, n1, size=(n_resamples, n1))
     ib = rng.integers(0, n2, size=(n_resamples, n2))
-    ca, cb = _counts(ia, n1), _counts(ib, n2)
+    ca, cb = resample_counts(ia, n1), resample_counts(ib, n2)
     order = np.argsort(b, kind="stable")
     cum = np.zeros((n_resamples, n2 + 1))
     np.cumsum(cb[:, order], axis=1, out=cum[:, 1:])
@@ -363,7 +363,7 @@ def a12_bootstrap(a: Sequence[float], b: Sequence[float], rng: np.random.Generat
     return (ca * (below + upto)).sum(axis=1) / (2 * n1 * n2)
 
 
-def _counts(idx: np.ndarray, n: int) -> np.ndarray:
+def resample_counts(idx: np.ndarray, n: int) -> np.ndarray:
     """Per row of resampled indices ``idx`` (resamples x n), how often each index is drawn."""
     rows = np.arange(idx.shape[0])[:, None] * n
     return np.bincount((rows + idx).ravel(), minlength=idx.shape[0] * n).reshape(-1, n) \
