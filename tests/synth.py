@@ -7,7 +7,10 @@ Replicate r of every condition shares a common-random-number offset of sd ``crn`
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import json
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -85,3 +88,16 @@ def sim_episodes(study: str, task: str, levels: dict[tuple[str, str], tuple[floa
             training=np.tile((ep >= start) & (ep < start + 8) & (tech != "sarsa"), n),
             hhat_path="")))
     return pd.concat(parts, ignore_index=True)
+
+
+def write_results(root: Path, frame: pd.DataFrame, manifest: Mapping[str, Any]) -> Path:
+    """``frame`` (an episode frame) as the results folder ``root/results/<study>``: one
+    format-1 run file per run, and ``manifest`` with the run ids and one complete session."""
+    study = root / "results" / str(manifest["study"])
+    (study / "runs").mkdir(parents=True)
+    sessions = [dict(started=manifest["started"], status="complete", failures=[])]
+    full = dict(manifest, run_ids=sorted(frame["run_id"].unique()), sessions=sessions)
+    (study / "manifest.json").write_text(json.dumps(full))
+    for run_id, run in frame.groupby("run_id"):
+        run.to_parquet(study / "runs" / f"{run_id}.parquet", index=False)
+    return study

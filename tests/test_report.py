@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from synth import write_results
 
 from tamerbench import cli
 from tamerbench.report.render import build_report
@@ -131,19 +132,8 @@ def test_two_tasks_se_band_and_trainer_robustness(tmp_path):
     assert "band ±1 SE" in md and "band 95% CI" not in md
 
 
-def _write_results(root: Path, frame: pd.DataFrame) -> Path:
-    study = root / "results" / "synth"
-    (study / "runs").mkdir(parents=True)
-    sessions = [dict(started=MANIFEST["started"], status="complete", failures=[])]
-    manifest = dict(MANIFEST, run_ids=sorted(frame["run_id"].unique()), sessions=sessions)
-    (study / "manifest.json").write_text(json.dumps(manifest))
-    for run_id, run in frame.groupby("run_id"):
-        run.to_parquet(study / "runs" / f"{run_id}.parquet", index=False)
-    return study
-
-
 def test_cli_report_writes_the_default_folder(tmp_path, monkeypatch):
-    study = _write_results(tmp_path, synth(betas=(1.0,), runs=3, episodes=12))
+    study = write_results(tmp_path, synth(betas=(1.0,), runs=3, episodes=12), MANIFEST)
     monkeypatch.chdir(tmp_path)
     assert cli.main(["report", str(study)]) == 0
     out = tmp_path / "reports" / "synth"
@@ -355,10 +345,10 @@ def test_long_tables_collapse(tmp_path):
 
 
 def test_several_results_folders_make_one_report(tmp_path, monkeypatch):
-    a = _write_results(tmp_path / "a", synth(betas=(1.0,), runs=3, episodes=12))
+    a = write_results(tmp_path / "a", synth(betas=(1.0,), runs=3, episodes=12), MANIFEST)
     other = synth(betas=(2.0,), runs=3, episodes=12, seed=1).assign(study="synth2")
     other["run_id"] = "b" + other["run_id"]
-    b = _write_results(tmp_path / "b", other)
+    b = write_results(tmp_path / "b", other, MANIFEST)
     manifest = json.loads((b / "manifest.json").read_text())
     (b / "manifest.json").write_text(json.dumps(dict(manifest, study="synth2")))
     monkeypatch.chdir(tmp_path)

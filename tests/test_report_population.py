@@ -6,12 +6,11 @@ level is the SARSA-only level plus its cell's effect plus ``TRAIT_EFFECT`` per s
 ``attend`` (``mistake`` has no effect) plus noise, so the paired gain has known structure.
 """
 
-import json
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
+from synth import write_results
 
 from tamerbench.report import population as pop
 from tamerbench.report import stats
@@ -57,21 +56,10 @@ def _frame(n: int, seed: int) -> pd.DataFrame:
     return pd.concat(frames, ignore_index=True)
 
 
-def _write(root: Path, frame: pd.DataFrame) -> Path:
-    study = root / "results" / "popsynth"
-    (study / "runs").mkdir(parents=True)
-    sessions = [dict(started=MANIFEST["started"], status="complete", failures=[])]
-    manifest = dict(MANIFEST, run_ids=sorted(frame["run_id"].unique()), sessions=sessions)
-    (study / "manifest.json").write_text(json.dumps(manifest))
-    for run_id, run in frame.groupby("run_id"):
-        run.to_parquet(study / "runs" / f"{run_id}.parquet", index=False)
-    return study
-
-
 @pytest.fixture(scope="module")
 def loaded(tmp_path_factory):
     """The context of 60 synthetic trainers' results, read back from their files."""
-    folder = _write(tmp_path_factory.mktemp("pop"), _frame(60, seed=7))
+    folder = write_results(tmp_path_factory.mktemp("pop"), _frame(60, seed=7), MANIFEST)
     episodes, manifests, _ = load_results([folder])
     return folder, context(episodes, manifests[0])
 
@@ -131,7 +119,7 @@ def test_gain_per_minute_without_a_population(tmp_path):
     """A study with a trainer and SARSA-only but no drawn traits still gets the effort table."""
     frame = _frame(6, seed=1).assign(trainer_attend=0.5, trainer_mistake=0.05)
     ctx = context(*[x if i == 0 else x[0] for i, x in
-                    enumerate(load_results([_write(tmp_path, frame)])[:2])])
+                    enumerate(load_results([write_results(tmp_path, frame, MANIFEST)])[:2])])
     assert pop.population_columns(ctx.runs) == []
     build_report(ctx.episodes, ctx.manifests[0], tmp_path / "out")
     md = (tmp_path / "out" / "report.md").read_text()
