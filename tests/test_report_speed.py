@@ -12,7 +12,8 @@ import json
 import numpy as np
 import pandas as pd
 import pytest
-from test_report import MANIFEST, _write_results, synth
+from synth import write_results
+from test_report import MANIFEST, synth
 
 from tamerbench import cli
 from tamerbench.report import intervals as iv
@@ -101,9 +102,9 @@ def test_run_frame_does_not_depend_on_the_episode_rows_order() -> None:
 
 
 def test_each_writes_one_report_per_folder_like_separate_commands(tmp_path, monkeypatch) -> None:
-    a = _write_results(tmp_path / "a", synth(betas=(1.0,), runs=3, episodes=12))
+    a = write_results(tmp_path / "a", synth(betas=(1.0,), runs=3, episodes=12), MANIFEST)
     other = synth(betas=(2.0,), runs=3, episodes=12, seed=1).assign(study="synth2")
-    b = _write_results(tmp_path / "b", other)
+    b = write_results(tmp_path / "b", other, MANIFEST)
     manifest = json.loads((b / "manifest.json").read_text())
     (b / "manifest.json").write_text(json.dumps(dict(manifest, study="synth2")))
     monkeypatch.chdir(tmp_path)
