@@ -148,6 +148,33 @@ def test_extend_keeps_the_runs_a_widened_study_still_contains(tmp_path):
     assert_same_runs(results.load(root), serial_reference(tmp_path, path))
 
 
+def test_extend_records_a_text_that_only_edits_a_comment(tmp_path):
+    """A complete folder, its study file's comment and description edited: --extend runs
+    nothing but the manifest takes the new text (the earlier one kept under ``extended``),
+    so a later --resume of the edited file is accepted."""
+    path, out = study_file(tmp_path), tmp_path / "out"
+    first = load_study(path)
+    root = run_study(first, out, backend="serial", run_fn=fake, progress=False)
+    edited = "# widened later, perhaps\n" + STUDY.format(runs=4).replace(
+        '"execution tests"', '"execution tests, edited"')
+    path.write_text(edited)
+    count = counted(tmp_path)
+    run_study(load_study(path), out, backend="serial", extend=True, run_fn=count,
+              progress=False)
+    assert fake_run.calls(count.log) == []
+    m = results.load_manifest(root)
+    assert m["study_hash"] == load_study(path).hash and m["study_text"] == edited
+    assert m["description"] == "execution tests, edited"
+    assert [(e["from_study_hash"], e["from_study_text"]) for e in m["extended"]] == \
+        [(first.hash, first.text)]
+    assert m["status"] == "complete"
+    again = counted(tmp_path)
+    run_study(load_study(path), out, backend="serial", resume=True, run_fn=again,
+              progress=False)
+    assert fake_run.calls(again.log) == []
+    assert len(results.load_manifest(root)["extended"]) == 1
+
+
 def test_extend_refuses_a_text_that_drops_or_changes_held_runs(tmp_path):
     path, out = study_file(tmp_path), tmp_path / "out"
     root = run_study(load_study(path), out, backend="serial", run_fn=fake, progress=False)
