@@ -100,10 +100,42 @@ def test_display_arms_are_at_most_six_and_use_test_replicates() -> None:
         sarsa=-115.0, tamer=-101.0, reward_shaping=-110.0, q_augmentation=-108.0,
         action_biasing=(-105.0, -96.0, -100.0), control_sharing=-100.0), 40, 1)
     (conds,) = F.index(runs).values()
-    ((source, half, arms),) = iv.display_arms(conds)
-    assert source == "H1" and half == "test"
+    (entry,) = iv.display_arms(conds)
+    source, half, arms = entry.source, entry.half, entry.arms
+    assert source == "H1" and half == "test" and (entry.part, entry.parts) == (1, 1)
     assert [lab.split(" β=")[0] for lab, _ in arms] == [
         "SARSA-only", "TAMER-only", "action_biasing", "control_sharing", "q_augmentation",
         "reward_shaping"]
     assert arms[2][0] == "action_biasing β=10"  # its clear optimum (the others tie)
     assert arms[2][1].arm("mean_reward", half)[0].size == 30
+
+
+def test_a_source_split_into_parts_gets_one_file_per_part() -> None:
+    """Nine arms of one source (SARSA-only and eight simultaneous conditions) make two
+    entries, numbered by display_arms; each part's three figures have their own file
+    names and say "part k of 2" in their titles, so no part overwrites another."""
+    import synth
+
+    from tamerbench.report import findings as F
+    from tamerbench.report import stats
+    from tamerbench.report.render import Doc
+
+    techs = (F.AB, F.CS, F.QA, F.RS)
+    levels = {("sarsa", ""): (-120.0, -120.0)} | {
+        (t, sched): (-110.0 - i, -100.0 - i) for i, t in enumerate(techs)
+        for sched in ("start", "later")}
+    episodes = synth.sim_episodes("sim", "mountain_car", levels, 3, 0,
+                                  dict.fromkeys(techs, 0.5), later=5, episodes=12)
+    runs = stats.per_run_metrics(episodes)
+    (conds,) = F.index(runs).values()
+    entries = iv.display_arms(conds)
+    assert [(e.part, e.parts, len(e.arms)) for e in entries] == [(1, 2, 6), (2, 2, 3)]
+    assert len({lab for e in entries for lab, _ in e.arms}) == 9  # every arm shown once
+    doc = Doc()
+    iv.add_intervals(doc, runs, np.random.default_rng(0))
+    names = sorted(doc.figures)
+    assert names == sorted(f"{kind}_sim_mountain_car_typical_part-{k}-of-2.png"
+                           for kind in ("intervals", "poi", "profiles") for k in (1, 2))
+    md = doc.markdown()
+    for k in (1, 2):
+        assert f"sim, mountain_car, Ĥ typical, part {k} of 2: mean, median and IQM" in md

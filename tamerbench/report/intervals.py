@@ -18,6 +18,7 @@ resample. Every generator passed in is used.
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -224,14 +225,43 @@ def _arm_label(c: Any, value: float | None) -> str:
     return f"{c.technique} c_s={c.cs:g}, from ep. {c.train_start}"
 
 
-def display_arms(conds: list[Any]) -> list[tuple[str, str, list[tuple[str, Any]]]]:
-    """Per Ĥ source of one study and task: (source, half, [(label, condition)]).
+@dataclass(frozen=True)
+class Entry:
+    """The arms of one set of interval figures: a Ĥ source's, or part ``part`` of ``parts``.
+
+    Attributes:
+        source: The Ĥ source (trainer or model) the arms share.
+        half: The runs shown: "test" replicates or "all".
+        arms: (label, condition) per row, at most MAX_ROWS.
+        part: This entry's number among the source's entries (1-based).
+        parts: How many entries the source's arms were split into.
+    """
+
+    source: str
+    half: str
+    arms: list[tuple[str, Any]]
+    part: int = 1
+    parts: int = 1
+
+    @property
+    def name_suffix(self) -> str:
+        """Added to the figures' file names: "" for a whole source, else ``_part-k-of-n``."""
+        return "" if self.parts == 1 else f"_part-{self.part}-of-{self.parts}"
+
+    @property
+    def title_suffix(self) -> str:
+        """Added to the figures' titles: "" for a whole source, else ``, part k of n``."""
+        return "" if self.parts == 1 else f", part {self.part} of {self.parts}"
+
+
+def display_arms(conds: list[Any]) -> list[Entry]:
+    """Per Ĥ source of one study and task, the arms its figures show.
 
     Sequential: SARSA-only, the source's TAMER-only and each technique at its best β
     (selected as the findings do), all on the test replicates ("test"), so the estimates
     of the selected arms are not biased by the selection. Simultaneous: SARSA-only and every
     condition of the source, all runs ("all"). At most MAX_ROWS arms per entry: larger
-    sets are split by technique.
+    sets are split in order into entries numbered part 1 of n, ..., part n of n.
     """
     from tamerbench.report import findings as fnd
 
@@ -252,8 +282,8 @@ def display_arms(conds: list[Any]) -> list[tuple[str, str, list[tuple[str, Any]]
             arms = [(_arm_label(c, None), c) for c in sarsa + sorted(
                 mine, key=lambda c: (c.technique, c.cs, c.train_start))]
         half = "test" if seq else "all"
-        for i in range(0, len(arms), MAX_ROWS):
-            out.append((source, half, arms[i:i + MAX_ROWS]))
+        chunks = [arms[i:i + MAX_ROWS] for i in range(0, len(arms), MAX_ROWS)]
+        out += [Entry(source, half, chunk, k, len(chunks)) for k, chunk in enumerate(chunks, 1)]
     return out
 
 
@@ -442,16 +472,17 @@ def add_intervals(doc: Any, runs: pd.DataFrame, rng: np.random.Generator) -> Non
         variant = str(runs.loc[(runs["study"] == study) & (runs["task"] == task),
                                "variant"].iloc[0])
         bounds = reward_bounds(task, variant)
-        for source, half, arms in display_arms(conds):
-            vals = {lab: {m: c.arm(m, half)[0] for m in LABELS} for lab, c in arms}
+        for entry in display_arms(conds):
+            vals = {lab: {m: c.arm(m, entry.half)[0] for m in LABELS} for lab, c in entry.arms}
             frame = pd.concat([pd.DataFrame(dict(label=lab, mean_reward=v["mean_reward"],
                                                  end_reward=v["end_reward"]))
                                for lab, v in vals.items()], ignore_index=True)
             est = interval_estimates(frame, ["label"], rng)
-            title = f"{study}, {task}, Ĥ {source}" + (" (test replicates)" if half == "test"
-                                                      else "")
-            slug = "_".join(x for x in (study, task, source) if x)
-            slug = "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in slug)
+            title = f"{study}, {task}, Ĥ {entry.source}" + entry.title_suffix + \
+                (" (test replicates)" if entry.half == "test" else "")
+            slug = "_".join(x for x in (study, task, entry.source) if x)
+            slug = "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in slug) + \
+                entry.name_suffix
             # The figures' dots are jittered by their own generator, and every bootstrap
             # is drawn here from ``rng``: a figure is the same wherever it is drawn.
             doc.figure(f"intervals_{slug}.png",
