@@ -290,3 +290,46 @@ def test_findings_row_names_each_flag_once() -> None:
     rests = table.loc[1, "rests_on"]
     flag = "control_sharing (H1): best beta 1 at the edge of the tested range"
     assert rests.count(flag) == 1
+
+
+def test_a_trainer_population_is_named_as_drawn_not_by_replicate_0(tmp_path) -> None:
+    """Replicate r of every condition meets trainer r (attend, delay_median and mistake
+    drawn per replicate), and ``noise`` is fixed per condition: read back from files, each
+    condition's source names the drawn fields as drawn and the fixed one by its value."""
+    from synth import write_results
+
+    from tamerbench.harness import results
+
+    n = 8
+    rng = np.random.default_rng(5)
+    traits = dict(trainer_attend=rng.uniform(0.1, 1.0, n),
+                  trainer_delay_median=rng.uniform(0.25, 1.0, n),
+                  trainer_mistake=rng.uniform(0.0, 0.2, n))
+    episodes = synth.sim_episodes("pop", "mountain_car", {
+        ("sarsa", ""): (-120.0, -120.0), (AB, "start"): (-100.0, -100.0),
+        (CS, "start"): (-101.0, -101.0)}, n, 6, F.PAPER_CS["mountain_car"], later=5,
+        episodes=10)
+    rep = episodes["replicate"].to_numpy()
+    episodes = episodes.assign(steps=100, feedback_events=0, mean_beta=0.0,
+                               **{c: v[rep] for c, v in traits.items()},
+                               trainer_noise=np.where(episodes["technique"] == CS, 0.3, 0.0))
+    manifest = dict(study="pop", study_text='[study]\nname = "pop"\n', study_hash="p0p",
+                    package_version="0.1.0", git_commit="deadbeef",
+                    started="2024-01-01T00:00:00", finished="2024-01-01T00:01:00",
+                    backend="serial")
+    loaded = results.load(write_results(tmp_path, episodes, manifest))
+    runs = stats.per_run_metrics(loaded)
+    assert len(runs) == 3 * n
+    drawn = ("trainer_attend", "trainer_delay_median", "trainer_mistake")
+    assert set(F.drawn_columns(runs)) == {drawn}
+    population = "population of drawn attend/delay_median/mistake"
+    (conds,) = F.index(runs).values()
+    assert {c.technique: c.source for c in conds} == {
+        "sarsa": f"typical, noise=0, {population}", AB: f"typical, noise=0, {population}",
+        CS: f"typical, noise=0.3, {population}"}
+    # the same fields fixed per condition (one trainer per condition) are named by value
+    fixed = runs.assign(**{c: np.where(runs["technique"] == CS, 0.5, 0.25) for c in drawn})
+    assert set(F.drawn_columns(fixed)) == {()}
+    assert set(F.sources(fixed)) == {
+        "typical, attend=0.25, delay_median=0.25, mistake=0.25, noise=0",
+        "typical, attend=0.5, delay_median=0.5, mistake=0.5, noise=0.3"}

@@ -179,39 +179,73 @@ FINDINGS: tuple[Finding, ...] = (
 
 # --- arms -----------------------------------------------------------------------------------
 
+def drawn_columns(runs: pd.DataFrame) -> pd.Series:
+    """Per run, the ``trainer_*`` columns drawn within its condition (a tuple, maybe empty).
+
+    A field is drawn (a trainer population's) when its values differ between the runs of
+    one condition (same study, task and condition label: its replicates), so no single
+    value describes the condition. The one rule for "drawn": the sources name such fields
+    as drawn, and the population section regresses gains on them.
+    """
+    cols = [c for c in runs.columns if c.startswith("trainer_")]
+    if not cols or "condition" not in runs or runs.empty:
+        return pd.Series([()] * len(runs), index=runs.index, dtype=object)
+    keys = [k for k in ("study", "task", "condition") if k in runs]
+    varies = runs.groupby(keys, sort=False, dropna=False)[cols].transform("nunique") \
+        .to_numpy() > 1
+    patterns, which = np.unique(varies, axis=0, return_inverse=True)
+    names = [tuple(c for c, v in zip(cols, p, strict=True) if v) for p in patterns]
+    return pd.Series([names[i] for i in which.ravel()], index=runs.index, dtype=object)
+
+
 def sources(runs: pd.DataFrame) -> pd.Series:
     """Per run, where its Ĥ came from: the fixed model's file stem, else the trainer.
 
     A trainer source is the preset name, the ``trainer_*`` values that differ between the
     runs of ``runs`` and, in sequential mode, the number of training episodes (they make
-    the frozen Ĥ). Baseline SARSA-only runs get a source too but are never matched on it.
+    the frozen Ĥ). Fields drawn within the run's condition (:func:`drawn_columns`) are
+    named, not valued: "typical, population of drawn attend/mistake", since each replicate
+    met another trainer. Baseline SARSA-only runs get a source too but are never matched
+    on it.
     """
+    if not len(runs):
+        return pd.Series([], dtype=object)
     tcols = sorted(c for c in runs.columns if c.startswith("trainer_")
                    and runs[c].nunique(dropna=True) > 1)
+    cols = [c for c in ("hhat_path", "trainer", "mode", "train_episodes", *tcols) if c in runs]
+    desc = runs[cols].astype(object)
+    desc = desc.where(desc.notna(), None)  # one null, so that equal descriptors are equal keys
+    drawn = drawn_columns(runs)
 
-    def one(row: pd.Series) -> str:
+    def one(values: tuple, drawn: tuple[str, ...]) -> str:
+        row = dict(zip(cols, values, strict=True))
         path = row.get("hhat_path")
         if isinstance(path, str) and path:
             return Path(path).stem
         parts = [str(row.get("trainer", ""))]
         parts += [f"{c[8:]}={row[c]:g}" if isinstance(row[c], float) else f"{c[8:]}={row[c]}"
-                  for c in tcols if pd.notna(row[c])]
-        if row.get("mode") == "sequential" and "train_episodes" in row:
+                  for c in tcols if c not in drawn and row[c] is not None]
+        if drawn:
+            parts.append("population of drawn " + "/".join(sorted(c[8:] for c in drawn)))
+        if row.get("mode") == "sequential" and row.get("train_episodes") is not None:
             parts.append(f"{int(row['train_episodes'])} training episodes")
         return ", ".join(parts)
 
-    return runs.apply(one, axis=1) if len(runs) else pd.Series([], dtype=object)
+    named: dict[tuple, str] = {}  # computed once per distinct descriptor set
+    out = []
+    for values, d in zip(desc.itertuples(index=False, name=None), drawn, strict=True):
+        key = (tuple(None if c in d else v for c, v in zip(cols, values, strict=True)), d)
+        if key not in named:
+            named[key] = one(*key)
+        out.append(named[key])
+    return pd.Series(out, index=runs.index, dtype=object)
 
 
 def with_sources(runs: pd.DataFrame) -> pd.DataFrame:
-    """The run frame with a ``source`` column (computed once per distinct descriptor set)."""
+    """The run frame with a ``source`` column (:func:`sources`)."""
     if "source" in runs:
         return runs
-    keys = [c for c in ("hhat_path", "trainer", "mode", "train_episodes", *sorted(
-        c for c in runs.columns if c.startswith("trainer_"))) if c in runs]
-    uniq = runs[keys].drop_duplicates()
-    uniq = uniq.assign(source=sources(uniq).to_numpy())
-    return runs.merge(uniq, on=keys, how="left")
+    return runs.assign(source=sources(runs).to_numpy())
 
 
 def is_selection(replicate: pd.Series | np.ndarray) -> np.ndarray:

@@ -31,7 +31,7 @@ import numpy as np
 import pandas as pd
 from scipy import stats as sps
 
-from tamerbench.report import claims, stats
+from tamerbench.report import claims, findings, stats
 from tamerbench.report.figures import Drawing  # drawn by the report's figure worker
 
 if TYPE_CHECKING:
@@ -106,15 +106,16 @@ def paired_gains(runs: pd.DataFrame, episodes: pd.DataFrame | None = None) -> pd
 
 
 def population_columns(runs: pd.DataFrame) -> list[str]:
-    """Numeric ``trainer_*`` columns drawn per replicate: they vary within a condition."""
+    """Numeric ``trainer_*`` columns drawn per replicate in a condition with a trainer.
+
+    The rule for "drawn" is :func:`tamerbench.report.findings.drawn_columns`.
+    """
     cols = [c for c in stats.trainer_columns(runs) if pd.api.types.is_numeric_dtype(runs[c])]
     if not cols or runs.empty:
         return []
     with_trainer = runs[runs["technique"] != "sarsa"]
-    if with_trainer.empty:
-        return []
-    n = with_trainer.groupby(["task", "condition"])[cols].nunique()
-    return [c for c in cols if (n[c] > 1).any()]
+    drawn = set().union(*findings.drawn_columns(with_trainer))
+    return [c for c in cols if c in drawn]
 
 
 def _ratio_ci(gain: np.ndarray, minutes: np.ndarray, rng: np.random.Generator,
