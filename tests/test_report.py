@@ -119,6 +119,25 @@ def test_no_beta_plot_without_a_beta_sweep_and_no_full_success_without_tamer(tmp
     assert "conditions vs baseline 'sarsa'" in md and "vs baseline 'tamer'" not in md
 
 
+def test_a_report_over_an_earlier_one_leaves_only_its_own_figures(tmp_path):
+    """A report with a β sweep, then one without, into one folder: figures/ then holds
+    exactly the second report's figures (the sweep's figure is gone), and files that are
+    not PNGs, and subfolders, are left alone."""
+    build_report(synth(betas=(1.0, 2.0), runs=3, episodes=10), MANIFEST, tmp_path)
+    figs = tmp_path / "figures"
+    first = {p.name for p in figs.glob("*.png")}
+    assert "sensitivity_beta_mountain_car.png" in first
+    (figs / "notes.txt").write_text("mine")
+    (figs / "kept").mkdir()
+    (figs / "kept" / "old.png").write_bytes(PNG)
+    build_report(synth(betas=(1.0,), runs=3, episodes=10), MANIFEST, tmp_path)
+    md = (tmp_path / "report.md").read_text()
+    linked = set(re.findall(r"\(figures/([^)]+\.png)\)", md))
+    assert {p.name for p in figs.glob("*.png")} == linked
+    assert "sensitivity_beta_mountain_car.png" not in linked and first - linked
+    assert (figs / "notes.txt").read_text() == "mine" and (figs / "kept" / "old.png").exists()
+
+
 def test_two_tasks_se_band_and_trainer_robustness(tmp_path):
     frame = synth(tasks=("mountain_car", "cart_pole"), betas=(1.0,), runs=6, mistakes=(0.0, 0.3))
     build_report(frame, MANIFEST, tmp_path, band="se")

@@ -717,6 +717,9 @@ def build_report(episodes: pd.DataFrame,
                  **options: Any) -> Path:
     """Write ``out/report.md``, ``out/report.html`` and ``out/figures/*.png``; return ``out``.
 
+    Once they are written, ``out/figures/`` holds this report's figures only: PNGs left
+    there by an earlier report are removed (other files are left alone).
+
     ``options`` are those of :func:`render` (band, end_window, alpha, seed, warnings,
     workers).
     """
@@ -729,7 +732,23 @@ def build_report(episodes: pd.DataFrame,
                                           else manifest)]
     title = f"tamerbench report: {' + '.join(map(str, names))}"
     atomic_write(out / "report.html", doc.html_page(title).encode())
+    remove_stale_figures(out / "figures", set(doc.figures))
     return out
+
+
+def remove_stale_figures(folder: Path, keep: set[str]) -> list[str]:
+    """Remove the ``*.png`` files of ``folder`` not named in ``keep``; return their names.
+
+    Called after the report's own figures and pages are written, so a reader never finds a
+    page without its figures. Subfolders and files other than PNGs are not touched.
+    """
+    if not folder.is_dir():
+        return []
+    stale = sorted(p for p in folder.glob("*.png")
+                   if p.name not in keep and (p.is_file() or p.is_symlink()))
+    for p in stale:
+        p.unlink(missing_ok=True)
+    return [p.name for p in stale]
 
 
 def load_results(folders: Sequence[str | Path], skip_bad: bool = False
