@@ -58,6 +58,19 @@ def test_editing_the_report_keeps_the_cache_key(tmp_path):
     assert source_digest(tmp_path) == before
 
 
+def test_editing_the_trainer_knowledge_keeps_the_cache_key(tmp_path):
+    """trainers/knowledge.py (Python and scipy only: its tables are data passed to the
+    kernels) is left out of the key, so editing it does not recompile the engine."""
+    (tmp_path / "trainers").mkdir()
+    (tmp_path / "trainers" / "model.py").write_text("x = 1\n")
+    (tmp_path / "trainers" / "knowledge.py").write_text("y = 2\n")
+    before = source_digest(tmp_path)
+    (tmp_path / "trainers" / "knowledge.py").write_text("y = 3\n")
+    assert source_digest(tmp_path) == before
+    (tmp_path / "trainers" / "model.py").write_text("x = 2\n")
+    assert source_digest(tmp_path) != before
+
+
 def test_adopt_copies_missing_cache_files_and_keeps_existing(tmp_path, monkeypatch):
     from tamerbench.base.numba_cache import adopt, folder
 

@@ -21,7 +21,7 @@ from tamerbench.engine.credit import (
 from tamerbench.harness.study import parse_study
 from tamerbench.oracles import Oracle, oracle_q, save_oracle
 from tamerbench.spec import TrainerParams
-from tamerbench.trainers import core
+from tamerbench.trainers import core, knowledge
 from tamerbench.trainers import events as ev
 from tamerbench.trainers.build import make_trainer
 from tamerbench.trainers.diagnostics import (
@@ -73,6 +73,40 @@ def test_noise_has_the_documented_scale_and_smoothness():
     grid = added[:, 0].reshape(41, 41)
     lag1 = np.corrcoef(grid[:-1].ravel(), grid[1:].ravel())[0, 1]
     assert lag1 > 0.8  # spatially smooth, not white
+
+
+def test_a_seeded_noise_field_is_the_generators_field_and_is_computed_once():
+    """seeded_field(seed) is smooth_field drawn by default_rng(seed), bit for bit; an equal
+    SeedSequence (another object) hits the cache, another spawn key draws another field,
+    the shared field is read-only, and a noisy oracle of a SeedSequence equals the
+    uncached one at every noise level (the level scales the cached field)."""
+    o = mc_like_oracle()
+    knowledge.clear_field_cache()
+    seed = np.random.SeedSequence(2012, spawn_key=(3, 1))
+    fresh = knowledge.smooth_field(o.shape, 3, 0.05, np.random.default_rng(seed))
+    field = knowledge.seeded_field(o.shape, 3, 0.05, seed)
+    assert field.dtype == fresh.dtype and field.tobytes() == fresh.tobytes()
+    hits, misses, _, size = knowledge.field_cache_info()
+    assert (hits, misses, size) == (0, 1, 1)
+    again = knowledge.seeded_field(o.shape, 3, 0.05, np.random.SeedSequence(2012, spawn_key=(3, 1)))
+    assert again is field
+    assert knowledge.field_cache_info()[:2] == (1, 1)
+    other = knowledge.seeded_field(o.shape, 3, 0.05, np.random.SeedSequence(2012, spawn_key=(3, 2)))
+    assert knowledge.field_cache_info()[:2] == (1, 2) and not np.array_equal(other, field)
+    smoother = knowledge.seeded_field(o.shape, 3, 0.1, seed)
+    assert knowledge.field_cache_info()[:2] == (1, 3) and not np.array_equal(smoother, field)
+    assert not field.flags.writeable
+    with pytest.raises(ValueError, match="read-only"):
+        field[0, 0] = 0.0
+    for noise in (0.2, 0.7):
+        cached = noisy_oracle(o, noise, 0.05, seed)
+        uncached = noisy_oracle(o, noise, 0.05, np.random.default_rng(seed))
+        assert cached.q.tobytes() == uncached.q.tobytes() and cached.q.flags.writeable
+    assert knowledge.field_cache_info()[:2] == (3, 3)
+    for i in range(knowledge.FIELD_CACHE_SIZE + 1):  # a bounded cache: the oldest go first
+        knowledge.seeded_field(o.shape, 3, 0.05, np.random.SeedSequence(i))
+    assert knowledge.field_cache_info()[3] == knowledge.FIELD_CACHE_SIZE
+    knowledge.clear_field_cache()
 
 
 def test_agreement_falls_as_noise_rises():

@@ -4,7 +4,8 @@
 a caller compiled against an older version of a function in another module keeps the
 old machine code. Keying the cache folder by a digest of every source file that compiled
 code can see rules that out, after an edit or an upgrade alike. The harness and report
-modules (:data:`UNCOMPILED`) hold no compiled code and no constant a kernel reads, so
+modules, and the Python-only trainer modules (:data:`UNCOMPILED`; the knowledge tables are
+data handed to the kernels), hold no compiled code and no constant a kernel reads, so
 editing them keeps the cache warm. ``NUMBA_CACHE_DIR``, when
 set, wins; if the cache folder cannot be created, numba's default (``__pycache__``)
 stays in use.
@@ -28,6 +29,7 @@ UNCOMPILED = (
     "base/atomic.py",
     "base/gym_ids.py",
     "trainers/__init__.py",
+    "trainers/knowledge.py",
     "trainers/presets.py",
     "trainers/population.py",
     "calibration.py",

@@ -15,11 +15,15 @@
   caller's ``sarsa_q`` (the run setup hands in ``tamerbench.engine.loop.sarsa_q_table``), so this
   package never imports the engine.
 
-Random numbers come from a generator of the trainer's knowledge seed only.
+Random numbers come from a generator of the trainer's knowledge seed only. The noise field
+of a seed is computed once per process for the most recent seeds (:func:`seeded_field`):
+replicate r of every condition draws the same field, and smoothing it costs more than many
+a run.
 """
 
 from __future__ import annotations
 
+import functools
 import os
 from collections.abc import Callable
 
@@ -48,15 +52,65 @@ def smooth_field(shape: np.ndarray, n_actions: int, smooth: float,
     return field / np.where(std > 0.0, std, 1.0)
 
 
+#: Noise fields kept per process by :func:`seeded_field` (least recently used dropped).
+FIELD_CACHE_SIZE = 8
+
+
+def _seed_key(seed: np.random.SeedSequence) -> tuple[object, tuple[int, ...], int]:
+    """Everything a SeedSequence's generated state depends on: entropy, spawn key, pool size."""
+    entropy = seed.entropy
+    ent = int(entropy) if np.ndim(entropy) == 0 else tuple(int(e) for e in entropy)
+    return ent, tuple(int(k) for k in seed.spawn_key), int(seed.pool_size)
+
+
+@functools.lru_cache(maxsize=FIELD_CACHE_SIZE)
+def _cached_field(key: tuple[object, tuple[int, ...], int], dims: tuple[int, ...],
+                  n_actions: int, smooth: float) -> np.ndarray:
+    entropy, spawn_key, pool_size = key
+    seed = np.random.SeedSequence(entropy, spawn_key=spawn_key, pool_size=pool_size)
+    field = smooth_field(np.array(dims), n_actions, smooth, np.random.default_rng(seed))
+    field.flags.writeable = False  # shared by every caller of this seed: never modified
+    return field
+
+
+def seeded_field(shape: np.ndarray, n_actions: int, smooth: float,
+                 seed: np.random.SeedSequence) -> np.ndarray:
+    """:func:`smooth_field` drawn by ``default_rng(seed)``, as a read-only array.
+
+    Computed once per process for each of the last FIELD_CACHE_SIZE keys (the seed's
+    entropy, spawn key and pool size, the grid's shape, the action count, the smoothing):
+    the field depends on nothing else. The caller scales it by the noise level.
+    """
+    return _cached_field(_seed_key(seed), tuple(int(n) for n in shape), int(n_actions),
+                         float(smooth))
+
+
+def field_cache_info() -> tuple[int, int, int | None, int]:
+    """The noise-field cache's (hits, misses, maxsize, currsize), as ``functools`` counts."""
+    return _cached_field.cache_info()
+
+
+def clear_field_cache() -> None:
+    """Empty the noise-field cache and reset its counts."""
+    _cached_field.cache_clear()
+
+
 def noisy_oracle(oracle: Oracle, noise: float, smooth: float,
-                 rng: np.random.Generator) -> Oracle:
-    """The oracle plus smooth noise of grid std ``noise * mean_spread`` (module docstring)."""
+                 rng: np.random.Generator | np.random.SeedSequence) -> Oracle:
+    """The oracle plus smooth noise of grid std ``noise * mean_spread`` (module docstring).
+
+    ``rng``: the generator that draws the field, or the SeedSequence of ``default_rng``
+    (then the field comes from :func:`seeded_field`; the result is the same bit for bit).
+    """
     if noise < 0.0:
         raise ValueError(f"trainer.noise must be non-negative, got {noise}")
     if noise == 0.0:
         return oracle
-    field = smooth_field(oracle.shape, oracle.q.shape[1], smooth, rng)
-    q = oracle.q + noise * mean_spread(oracle) * field
+    n_actions = oracle.q.shape[1]
+    field = seeded_field(oracle.shape, n_actions, smooth, rng) \
+        if isinstance(rng, np.random.SeedSequence) else \
+        smooth_field(oracle.shape, n_actions, smooth, rng)
+    q = oracle.q + noise * mean_spread(oracle) * field  # the level scales the shared field
     return Oracle(oracle.low, oracle.high, oracle.shape, np.ascontiguousarray(q))
 
 
@@ -99,8 +153,7 @@ def build_knowledge(cfg: dict, task: str, variant: str, seed: np.random.SeedSequ
         return oracle
     assert seed is not None
     if kind == "noisy":
-        return noisy_oracle(oracle, float(cfg["noise"]), float(cfg["noise_smooth"]),
-                            np.random.default_rng(seed))
+        return noisy_oracle(oracle, float(cfg["noise"]), float(cfg["noise_smooth"]), seed)
     if sarsa_q is None:
         raise ValueError("trainer: partial knowledge needs the SARSA learner "
                          "(make_trainer(..., sarsa_q=tamerbench.engine.loop.sarsa_q_table))")
