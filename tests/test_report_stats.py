@@ -312,3 +312,27 @@ def test_trainer_diagnostics_by_hand_simultaneous_and_sequential_phase1():
     assert table.loc["seq", "recorded training episodes"] == 2
     without = stats.trainer_diagnostics(pd.concat([sim, seq.drop(columns=list(p1))]))
     assert without.set_index("condition").loc["seq", "recorded training episodes"] == 0
+
+
+def test_the_direct_statistics_agree_with_scipys_wrappers_on_random_samples():
+    """mean_ci, brunner_munzel_p and iqm skip scipy's per-call wrapper: same values as scipy.
+
+    Samples of 2-40 runs, rounded so that ties occur, and pairs of identical groups.
+    """
+    from tamerbench.report import intervals
+
+    rng = np.random.default_rng(20121)
+    for trial in range(400):
+        na, nb = rng.integers(2, 40, size=2)
+        a = np.round(rng.normal(0.0, 1.0, na), int(rng.integers(0, 3)))
+        b = a.copy() if trial % 9 == 0 else np.round(rng.normal(0.4, 1.5, nb), 1)
+        ci = sps.ttest_1samp(a, 0.0).confidence_interval(0.95)
+        iv = stats.mean_ci(a)
+        assert (iv.low, iv.high) == pytest.approx((ci.low, ci.high), rel=1e-12, abs=1e-12)
+        with np.errstate(all="ignore"):
+            ref = float(sps.brunnermunzel(a, b).pvalue)
+        got = stats.brunner_munzel_p(a, b)
+        assert (np.isnan(ref) and np.isnan(got)) or got == pytest.approx(ref, rel=1e-12)
+        m = np.round(rng.normal(size=(3, int(na))), 1)
+        assert np.array_equal(intervals.iqm(m, axis=1), sps.trim_mean(m, 0.25, axis=1))
+        assert np.array_equal(intervals.iqm(m, axis=0), sps.trim_mean(m, 0.25, axis=0))

@@ -912,6 +912,8 @@ def _assemble(found: Inspection) -> pd.DataFrame:
     # counts (numpy columns: np.repeat, much faster than a take); object columns are
     # passed as object Series, which pandas does not scan to infer a type.
     counts = np.bincount(run, minlength=len(params))
+    nulls = np.empty(len(run), dtype=object)  # one all-None array shared by every null column:
+    # copy-on-write (pandas >= 3) copies it before any write, so sharing it is safe
 
     def spread(c: str) -> Any:
         col = params[c]
@@ -919,10 +921,15 @@ def _assemble(found: Inspection) -> pd.DataFrame:
             if col.dtype != object:
                 return np.repeat(col.to_numpy(), counts)
             empty = all(v is None for v in col)  # a null column: numpy fills with None
-            values = np.empty(len(run), dtype=object) if empty else \
-                np.repeat(col.to_numpy(), counts)
+            values = nulls if empty else np.repeat(col.to_numpy(), counts)
             return pd.Series(values, dtype=object, copy=False)
-        return col.array.take(run)
+        values = col.array
+        if len(col) and pa.types.is_large_string(getattr(values, "_pa_array", pa.array([])).type) \
+                and col.nunique(dropna=False) == 1 and col.iloc[0] is not None:
+            # a string constant over the study: repeated by pyarrow, not gathered row by row
+            return pd.array(pa.repeat(pa.scalar(col.iloc[0], pa.large_string()), len(run)),
+                            dtype=col.dtype)
+        return values.take(run)
 
     columns: dict[str, Any] = {}
     for c in SPEC_COLUMNS:

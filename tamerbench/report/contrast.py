@@ -17,7 +17,7 @@ from collections.abc import Sequence
 from typing import Any, NamedTuple
 
 import numpy as np
-from scipy import stats
+from scipy import special
 from statsmodels.stats.meta_analysis import effectsize_smd
 from statsmodels.stats.weightstats import ttost_ind, ttost_paired
 
@@ -53,7 +53,7 @@ def _hedges(a: np.ndarray, b: np.ndarray, confidence: float) -> tuple[float, flo
         return np.nan, np.nan, np.nan
     g, var = _quiet(effectsize_smd, a.mean(), a.std(ddof=1), a.size, b.mean(), b.std(ddof=1),
                     b.size)
-    half = stats.norm.ppf(0.5 + confidence / 2) * np.sqrt(var)
+    half = special.ndtri(0.5 + confidence / 2) * np.sqrt(var)  # scipy.stats.norm.ppf
     return float(g), float(g - half), float(g + half)
 
 
@@ -67,15 +67,16 @@ class TTest(NamedTuple):
 
     def pvalue(self, alternative: str) -> float:
         """p-value for "two-sided", "greater" (diff > 0) or "less"."""
+        # scipy.stats.t.sf(t, df) is special.stdtr(df, -t) and cdf(t, df) stdtr(df, t)
         if alternative == "greater":
-            return float(stats.t.sf(self.statistic, self.df))
+            return float(special.stdtr(self.df, -self.statistic))
         if alternative == "less":
-            return float(stats.t.cdf(self.statistic, self.df))
-        return float(2 * stats.t.sf(abs(self.statistic), self.df))
+            return float(special.stdtr(self.df, self.statistic))
+        return float(2 * special.stdtr(self.df, -abs(self.statistic)))
 
     def interval(self, confidence: float) -> tuple[float, float]:
         """Two-sided ``confidence`` interval of the difference."""
-        half = stats.t.ppf(0.5 + confidence / 2, self.df) * self.se
+        half = special.stdtrit(self.df, 0.5 + confidence / 2) * self.se  # t.ppf
         return self.diff - half, self.diff + half
 
 

@@ -23,7 +23,6 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
-from scipy import stats
 
 from tamerbench.report.stats import Interval
 
@@ -31,8 +30,18 @@ N_RESAMPLES = 2000
 
 
 def iqm(x: np.ndarray, axis: int = -1) -> np.ndarray:
-    """Interquartile mean along ``axis``: trim 25% at each end, average the rest."""
-    return stats.trim_mean(np.asarray(x, dtype=float), 0.25, axis=axis)
+    """Interquartile mean along ``axis``: trim 25% at each end, average the rest.
+
+    ``scipy.stats.trim_mean(x, 0.25, axis)`` computed as scipy does (partition, slice,
+    mean) without its per-call wrapper.
+    """
+    a = np.asarray(x, dtype=float)
+    n = a.shape[axis]
+    if a.size == 0:
+        return np.mean(a, axis=axis)
+    cut = int(0.25 * n)
+    part = np.partition(a, (cut, n - cut - 1), axis)
+    return np.mean(np.take(part, np.arange(cut, n - cut), axis=axis), axis=axis)
 
 
 ESTIMATORS: dict[str, Callable[..., np.ndarray]] = {

@@ -16,7 +16,7 @@ from typing import NamedTuple
 
 import numpy as np
 import pandas as pd
-from scipy import stats
+from scipy import special, stats
 from statsmodels.stats.meta_analysis import effectsize_smd
 from statsmodels.stats.power import TTestIndPower
 
@@ -239,15 +239,20 @@ def _spread(x: np.ndarray) -> str:
 
 
 def mean_ci(x: Sequence[float], confidence: float = 0.95) -> Interval:
-    """Mean of ``x`` (one value per run) with its Student-t confidence interval."""
+    """Mean of ``x`` (one value per run) with its Student-t confidence interval.
+
+    The interval of ``scipy.stats.ttest_1samp(x, 0).confidence_interval(confidence)``,
+    computed directly (scipy's wrapper costs milliseconds a call; a report makes hundreds).
+    """
     x = np.asarray(x, dtype=float)
     if x.size < 2:
         m = float(x.mean()) if x.size else np.nan
         return Interval(m, np.nan, np.nan)
-    with np.errstate(all="ignore"), warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)
-        ci = stats.ttest_1samp(x, 0.0).confidence_interval(confidence)
-    return Interval(float(x.mean()), float(ci.low), float(ci.high))
+    m = float(x.mean())
+    with np.errstate(all="ignore"):
+        half = float(special.stdtrit(x.size - 1, 0.5 + confidence / 2)) * \
+            float(np.sqrt(x.var(ddof=1) / x.size))
+    return Interval(m, m - half, m + half)
 
 
 def curve_summary(episodes: pd.DataFrame, band: str = "ci",
@@ -266,7 +271,8 @@ def curve_summary(episodes: pd.DataFrame, band: str = "ci",
     out = g.agg(["mean", "sem", "count"]).reset_index()
     half = out["sem"]
     if band == "ci":  # as ttest_1samp's interval; zero spread gives a zero-width band
-        half = half * stats.t.ppf(0.5 + confidence / 2, (out["count"] - 1).where(out["count"] > 1))
+        df = (out["count"] - 1).where(out["count"] > 1).to_numpy(dtype=float)
+        half = half * special.stdtrit(df, 0.5 + confidence / 2)  # scipy.stats.t.ppf
     out["low"], out["high"] = out["mean"] - half, out["mean"] + half
     return out
 
@@ -313,12 +319,13 @@ def _welch_direct(diff: float, va: float, vb: float, na: int, nb: int, alternati
     se = np.sqrt(va + vb)
     df = (va + vb) ** 2 / (va ** 2 / (na - 1) + vb ** 2 / (nb - 1))
     t = diff / se
+    # scipy.stats.t's sf(t, df) is special.stdtr(df, -t), its ppf(q, df) special.stdtrit(df, q)
     if alternative == "greater":
-        p = float(stats.t.sf(t, df))
-        low, high = diff - float(stats.t.ppf(confidence, df)) * se, np.inf
+        p = float(special.stdtr(df, -t))
+        low, high = diff - float(special.stdtrit(df, confidence)) * se, np.inf
     else:
-        p = float(2 * stats.t.sf(abs(t), df))
-        q = float(stats.t.ppf(0.5 + confidence / 2, df))
+        p = float(2 * special.stdtr(df, -abs(t)))
+        q = float(special.stdtrit(df, 0.5 + confidence / 2))
         low, high = diff - q * se, diff + q * se
     return Welch(diff, float(low), float(high), float(t), float(df), p)
 
@@ -385,13 +392,40 @@ def a12_bootstrap_ci(a: Sequence[float], b: Sequence[float], rng: np.random.Gene
 
 
 def brunner_munzel_p(a: Sequence[float], b: Sequence[float]) -> float:
-    """Two-sided Brunner-Munzel p-value (``scipy.stats.brunnermunzel``).
+    """Two-sided Brunner-Munzel p-value (``scipy.stats.brunnermunzel``, t distribution).
 
-    NaN when the groups are completely separated or constant (variance estimate 0).
+    Computed directly from mid-ranks (the same formulas; scipy's wrapper costs milliseconds
+    a call). NaN when the groups are completely separated or constant (variance estimate 0).
     """
-    with np.errstate(all="ignore"), warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)
-        return float(stats.brunnermunzel(a, b).pvalue)
+    x, y = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    nx, ny = x.size, y.size
+    if min(nx, ny) < 1:
+        return np.nan
+    rankc = _midranks(np.concatenate((x, y)))
+    rankcx, rankcy = rankc[:nx], rankc[nx:]
+    rankcx_mean, rankcy_mean = rankcx.mean(), rankcy.mean()
+    rankx, ranky = _midranks(x), _midranks(y)
+    with np.errstate(all="ignore"):
+        temp_x = rankcx - rankx - rankcx_mean + rankx.mean()
+        temp_y = rankcy - ranky - rankcy_mean + ranky.mean()
+        sx = np.dot(temp_x, temp_x) / (nx - 1)
+        sy = np.dot(temp_y, temp_y) / (ny - 1)
+        wbfn = nx * ny * (rankcy_mean - rankcx_mean) / ((nx + ny) * np.sqrt(nx * sx + ny * sy))
+        df = (nx * sx + ny * sy) ** 2 / ((nx * sx) ** 2 / (nx - 1) + (ny * sy) ** 2 / (ny - 1))
+        return float(2 * special.stdtr(df, -abs(wbfn)))
+
+
+def _midranks(x: np.ndarray) -> np.ndarray:
+    """Ranks 1..n of ``x`` with ties given their mean rank (``scipy.stats.rankdata``)."""
+    order = np.argsort(x, kind="mergesort")
+    sx = x[order]
+    new = np.r_[True, sx[1:] != sx[:-1]]
+    dense = np.cumsum(new) - 1
+    starts = np.flatnonzero(np.r_[new, True])
+    mid = (starts[:-1] + starts[1:] + 1) / 2.0
+    ranks = np.empty(x.size)
+    ranks[order] = mid[dense]
+    return ranks
 
 
 def holm(pvalues: Sequence[float], alpha: float = 0.05) -> tuple[np.ndarray, np.ndarray]:
