@@ -3,6 +3,8 @@ underpowered, and once on a results folder written and loaded through tamerbench
 
 from __future__ import annotations
 
+import hashlib
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -299,6 +301,7 @@ def test_a_trainer_population_is_named_as_drawn_not_by_replicate_0(tmp_path) -> 
     from synth import write_results
 
     from tamerbench.harness import results
+    from tamerbench.report import claims
 
     n = 8
     rng = np.random.default_rng(5)
@@ -321,7 +324,7 @@ def test_a_trainer_population_is_named_as_drawn_not_by_replicate_0(tmp_path) -> 
     runs = stats.per_run_metrics(loaded)
     assert len(runs) == 3 * n
     drawn = ("trainer_attend", "trainer_delay_median", "trainer_mistake")
-    assert set(F.drawn_columns(runs)) == {drawn}
+    assert set(claims.drawn_columns(runs)) == {drawn}
     population = "population of drawn attend/delay_median/mistake"
     (conds,) = F.index(runs).values()
     assert {c.technique: c.source for c in conds} == {
@@ -329,7 +332,49 @@ def test_a_trainer_population_is_named_as_drawn_not_by_replicate_0(tmp_path) -> 
         CS: f"typical, noise=0.3, {population}"}
     # the same fields fixed per condition (one trainer per condition) are named by value
     fixed = runs.assign(**{c: np.where(runs["technique"] == CS, 0.5, 0.25) for c in drawn})
-    assert set(F.drawn_columns(fixed)) == {()}
+    assert set(claims.drawn_columns(fixed)) == {()}
     assert set(F.sources(fixed)) == {
         "typical, attend=0.25, delay_median=0.25, mistake=0.25, noise=0",
         "typical, attend=0.5, delay_median=0.5, mistake=0.5, noise=0.3"}
+
+
+def test_fig7_pairs_a_trainer_populations_conditions_across_their_drawn_traits(tmp_path) -> None:
+    """A population study draws a trainer per replicate (the same trainer for replicate r
+    of every condition). Its from-start and later-trained conditions differ only in the
+    training window, so they pair for Fig. 7 and finding 9 gets contrasts, read back from
+    files; the same conditions with another population (other draws) do not pair."""
+    from synth import write_results
+
+    from tamerbench.harness import results
+    from tamerbench.report import claims
+
+    n = 8
+    rng = np.random.default_rng(7)
+    attend, mistake = rng.uniform(0.1, 1.0, n), rng.uniform(0.0, 0.2, n)
+    episodes = synth.sim_episodes("popf9", "mountain_car", {
+        ("sarsa", ""): (-120.0, -120.0), (AB, "start"): (-100.0, -100.0),
+        (AB, "later"): (-120.0, -90.0)}, n, 11, F.PAPER_CS["mountain_car"], later=11,
+        episodes=30)
+    rep = episodes["replicate"].to_numpy()
+    # run ids as the store makes them (digests): a condition's first run is any replicate
+    ids = {r: hashlib.sha256(r.encode()).hexdigest()[:16] for r in episodes["run_id"].unique()}
+    episodes = episodes.assign(steps=100, feedback_events=0, mean_beta=0.0,
+                               trainer_attend=attend[rep], trainer_mistake=mistake[rep],
+                               run_id=episodes["run_id"].map(ids))
+    manifest = dict(study="popf9", study_text='[study]\nname = "popf9"\n', study_hash="f9",
+                    package_version="0.1.0", git_commit="deadbeef",
+                    started="2024-01-01T00:00:00", finished="2024-01-01T00:01:00",
+                    backend="serial")
+    loaded = results.load(write_results(tmp_path, episodes, manifest))
+    runs = stats.per_run_metrics(loaded, columns=claims.parameter_columns(loaded))
+    assert claims.prior_pairs(runs) == [(f"{AB} start", f"{AB} later")]
+    table = claims.prior_learning(loaded, runs)
+    assert len(table) == 1
+    comp = F.components(runs, 0.05, loaded)
+    nine = comp[(comp["finding"] == 9) & (comp["task"] == "mountain_car")]
+    assert len(nine) == 1 and nine["missing"].fillna("").eq("").all(), nine["missing"].tolist()
+    # another population for the later condition: its replicates met other trainers
+    other = runs.assign(trainer_attend=np.where(runs["condition"] == f"{AB} later",
+                                                runs["trainer_attend"] + 0.05,
+                                                runs["trainer_attend"]))
+    assert claims.prior_pairs(other) == []

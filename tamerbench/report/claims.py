@@ -253,6 +253,26 @@ def parameter_columns(frame: pd.DataFrame) -> list[str]:
     return [c for c in frame.columns if c in names]
 
 
+def drawn_columns(runs: pd.DataFrame) -> pd.Series:
+    """Per run, the ``trainer_*`` columns drawn within its condition (a tuple, maybe empty).
+
+    A field is drawn (a trainer population's) when its values differ between the runs of
+    one condition (same study, task and condition label: its replicates), so no single
+    value describes the condition. The one rule for "drawn": the findings' sources name such
+    fields as drawn, the population section regresses gains on them, and the Fig. 7
+    pairing (:func:`prior_pairs`) matches conditions across them.
+    """
+    cols = [c for c in runs.columns if c.startswith("trainer_")]
+    if not cols or "condition" not in runs or runs.empty:
+        return pd.Series([()] * len(runs), index=runs.index, dtype=object)
+    keys = [k for k in ("study", "task", "condition") if k in runs]
+    varies = runs.groupby(keys, sort=False, dropna=False)[cols].transform("nunique") \
+        .to_numpy() > 1
+    patterns, which = np.unique(varies, axis=0, return_inverse=True)
+    names = [tuple(c for c, v in zip(cols, p, strict=True) if v) for p in patterns]
+    return pd.Series([names[i] for i in which.ravel()], index=runs.index, dtype=object)
+
+
 def _window_means(episodes: pd.DataFrame, first: int, last: int) -> np.ndarray:
     """Per-run mean reward over episodes ``first..last`` (1-based, inclusive)."""
     sel = episodes[(episodes["episode"] >= first) & (episodes["episode"] <= last)]
@@ -265,19 +285,37 @@ def prior_pairs(runs: pd.DataFrame) -> list[tuple[str, str]]:
     Two simultaneous conditions pair when every parameter (:func:`parameter_columns`:
     study, task, technique, trainer and its parameters, c_s, Ĥ, ...) is equal except the
     training window (``train_start``, ``train_episodes``), and both have training episodes.
-    A frame without the training-window columns has no pairs.
+    Trainer fields drawn per replicate (a population, :func:`drawn_columns`) are compared
+    replicate by replicate: the conditions pair when replicate r met the same trainer in
+    both. A frame without the training-window columns has no pairs.
     """
     if not {"mode", "train_start", "train_episodes"} <= set(runs.columns):
         return []
     sim = runs[(runs["mode"] == "simultaneous") & (runs["train_episodes"] > 0)]
+    drawn = sorted(set().union(*drawn_columns(sim))) if len(sim) else []
     conds = sim.drop_duplicates("condition")
-    keys = [c for c in parameter_columns(conds) if c not in WINDOW]
+    keys = [c for c in parameter_columns(conds) if c not in WINDOW and c not in drawn]
     pairs = []
     for _, grp in conds.groupby(keys, sort=True, dropna=False):
         early = grp.loc[grp["train_start"] == 1, "condition"]
         later = grp.loc[grp["train_start"] > 1, "condition"]
-        pairs += [(e, lt) for e in early for lt in later]
+        pairs += [(e, lt) for e in early for lt in later
+                  if not drawn or _same_draws(sim, e, lt, drawn)]
     return pairs
+
+
+def _same_draws(sim: pd.DataFrame, a: str, b: str, drawn: list[str]) -> bool:
+    """Whether conditions ``a`` and ``b`` met the same drawn trainer on every shared replicate."""
+    if "replicate" not in sim:
+        return False
+    da = sim.loc[sim["condition"] == a, ["replicate", *drawn]].set_index("replicate")
+    db = sim.loc[sim["condition"] == b, ["replicate", *drawn]].set_index("replicate")
+    shared = da.index.intersection(db.index)
+    if not len(shared):
+        return False
+    left = da.loc[shared].astype(object).where(da.loc[shared].notna(), None)
+    right = db.loc[shared].astype(object).where(db.loc[shared].notna(), None)
+    return bool((left.to_numpy() == right.to_numpy()).all())
 
 
 def prior_learning(episodes: pd.DataFrame, runs: pd.DataFrame | None = None) -> pd.DataFrame:

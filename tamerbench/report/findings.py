@@ -29,6 +29,7 @@ import pandas as pd
 from scipy import stats as sps
 
 from tamerbench.report import contrast
+from tamerbench.report.claims import drawn_columns
 from tamerbench.report.contrast import compare
 
 SELECTION_EVERY = 4
@@ -178,25 +179,6 @@ FINDINGS: tuple[Finding, ...] = (
 
 
 # --- arms -----------------------------------------------------------------------------------
-
-def drawn_columns(runs: pd.DataFrame) -> pd.Series:
-    """Per run, the ``trainer_*`` columns drawn within its condition (a tuple, maybe empty).
-
-    A field is drawn (a trainer population's) when its values differ between the runs of
-    one condition (same study, task and condition label: its replicates), so no single
-    value describes the condition. The one rule for "drawn": the sources name such fields
-    as drawn, and the population section regresses gains on them.
-    """
-    cols = [c for c in runs.columns if c.startswith("trainer_")]
-    if not cols or "condition" not in runs or runs.empty:
-        return pd.Series([()] * len(runs), index=runs.index, dtype=object)
-    keys = [k for k in ("study", "task", "condition") if k in runs]
-    varies = runs.groupby(keys, sort=False, dropna=False)[cols].transform("nunique") \
-        .to_numpy() > 1
-    patterns, which = np.unique(varies, axis=0, return_inverse=True)
-    names = [tuple(c for c, v in zip(cols, p, strict=True) if v) for p in patterns]
-    return pd.Series([names[i] for i in which.ravel()], index=runs.index, dtype=object)
-
 
 def sources(runs: pd.DataFrame) -> pd.Series:
     """Per run, where its Ĥ came from: the fixed model's file stem, else the trainer.

@@ -31,7 +31,7 @@ import numpy as np
 import pandas as pd
 from scipy import stats as sps
 
-from tamerbench.report import claims, findings, stats
+from tamerbench.report import claims, stats
 from tamerbench.report.figures import Drawing  # drawn by the report's figure worker
 
 if TYPE_CHECKING:
@@ -108,13 +108,13 @@ def paired_gains(runs: pd.DataFrame, episodes: pd.DataFrame | None = None) -> pd
 def population_columns(runs: pd.DataFrame) -> list[str]:
     """Numeric ``trainer_*`` columns drawn per replicate in a condition with a trainer.
 
-    The rule for "drawn" is :func:`tamerbench.report.findings.drawn_columns`.
+    The rule for "drawn" is :func:`tamerbench.report.claims.drawn_columns`.
     """
     cols = [c for c in stats.trainer_columns(runs) if pd.api.types.is_numeric_dtype(runs[c])]
     if not cols or runs.empty:
         return []
     with_trainer = runs[runs["technique"] != "sarsa"]
-    drawn = set().union(*findings.drawn_columns(with_trainer))
+    drawn = set().union(*claims.drawn_columns(with_trainer))
     return [c for c in cols if c in drawn]
 
 
