@@ -68,7 +68,8 @@ def bootstrap_indices(strata: Sequence[Any] | np.ndarray, rng: np.random.Generat
 
 def _percentile(boot: np.ndarray, confidence: float) -> tuple[np.ndarray, np.ndarray]:
     tail = 100 * (1 - confidence) / 2
-    return np.percentile(boot, tail, axis=0), np.percentile(boot, 100 - tail, axis=0)
+    low, high = np.percentile(boot, [tail, 100 - tail], axis=0)  # one call, same values
+    return low, high
 
 
 def stratified_bootstrap_ci(values: Sequence[float], statistic: Callable[..., np.ndarray],
@@ -444,21 +445,27 @@ def profile_figure(arms: Mapping[str, Mapping[str, np.ndarray]], bounds: tuple[f
     return fig
 
 
-def _fmt_iv(e: pd.Series) -> str:
+def _fmt_iv(e: Any) -> str:
     f = ".1f" if max(abs(e.estimate), abs(e.low), abs(e.high)) >= 10 else ".3g"
     return f"{e.estimate:{f}} [{e.low:{f}}, {e.high:{f}}]"
+
+
+_CELLS = [(metric, name) for metric in LABELS for name in ESTIMATORS]
 
 
 def condition_table(runs: pd.DataFrame, rng: np.random.Generator) -> pd.DataFrame:
     """Per condition (all runs): mean, median and IQM of both metrics with their CIs."""
     est = interval_estimates(runs, ["study", "task", "condition"], rng)
+    found = {(r.study, r.task, r.condition, r.metric, r.estimator): r
+             for r in est.itertuples(index=False)}  # one pass, not a filter per cell
     rows = []
-    for (study, task, cond), g in est.groupby(["study", "task", "condition"], sort=True):
-        row = dict(study=study, task=task, condition=cond, runs=int(g["n"].iloc[0]))
-        for metric, mlabel in LABELS.items():
-            for name in ESTIMATORS:
-                e = g[(g.metric == metric) & (g.estimator == name)].iloc[0]
-                row[f"{name.upper() if name == 'iqm' else name} of {mlabel} (95% CI)"] = _fmt_iv(e)
+    for study, task, cond in sorted({k[:3] for k in found}):
+        row = dict(study=study, task=task, condition=cond,
+                   runs=int(found[(study, task, cond, *next(iter(_CELLS)))].n))
+        for metric, name in _CELLS:
+            mlabel = LABELS[metric]
+            row[f"{name.upper() if name == 'iqm' else name} of {mlabel} (95% CI)"] = \
+                _fmt_iv(found[(study, task, cond, metric, name)])
         rows.append(row)
     return pd.DataFrame(rows)
 
