@@ -427,3 +427,15 @@ def test_report_page_in_a_real_browser(report):
 def test_report_page_of_a_shipped_study_in_a_real_browser(simultaneous):
     _, out = simultaneous
     _browser_checks(out / "report.html")
+
+
+def test_provenance_names_rays_session_not_the_machines_path(tmp_path):
+    """The execution-sessions table names Ray's session folder, not its path on this machine."""
+    manifest = dict(MANIFEST, sessions=[dict(
+        started="2024-01-01T00:00:00", status="complete", backend="ray",
+        ray_session_dir="/tmp/ray/session_2024-01-01_00-00-00_000000_1", failures=[])])
+    build_report(synth(), manifest, tmp_path / "r", workers=0)
+    md = (tmp_path / "r" / "report.md").read_text()
+    table = md.split("### Execution sessions")[1].split("###")[0]
+    assert "| session_2024-01-01_00-00-00_000000_1 |" in table
+    assert "/tmp/ray" not in md

@@ -631,6 +631,18 @@ def _field(value: object) -> str:
     return "" if value is None else str(value)
 
 
+def _portable(session: Mapping[str, Any]) -> dict[str, Any]:
+    """A manifest session as the report shows it: Ray's session folder by its name only.
+
+    The folder's path (``/tmp/ray/session_...``) is the machine's; the manifest keeps it
+    for cleaning up after a killed driver, a report names the session.
+    """
+    out = dict(session)
+    if out.get("ray_session_dir"):
+        out["ray_session_dir"] = Path(str(out["ray_session_dir"])).name
+    return out
+
+
 def _provenance(doc: Doc, ctx: Context) -> None:
     doc.heading(2, "Study file and provenance")
     for manifest in ctx.manifests:
@@ -640,7 +652,7 @@ def _provenance(doc: Doc, ctx: Context) -> None:
         keys = [k for k in manifest if k not in ("study_text", "sessions")]
         doc.table(pd.DataFrame({"field": keys, "value": [_field(manifest[k]) for k in keys]}),
                   "manifest")
-        sessions = manifest.get("sessions") or []
+        sessions = [_portable(s) for s in manifest.get("sessions") or []]
         if sessions:
             doc.heading(3 if len(ctx.manifests) == 1 else 4, "Execution sessions")
             doc.table(pd.DataFrame(sessions).map(_field), "execution sessions")
