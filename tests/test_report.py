@@ -439,3 +439,28 @@ def test_provenance_names_rays_session_not_the_machines_path(tmp_path):
     table = md.split("### Execution sessions")[1].split("###")[0]
     assert "| session_2024-01-01_00-00-00_000000_1 |" in table
     assert "/tmp/ray" not in md
+
+
+def test_beta_sensitivity_has_a_panel_per_trainer_level_never_pooling_two(tmp_path):
+    """A study crossing a trainer field (here the mistake probability, one preset) with a β
+    grid: the β-sensitivity figure draws one panel per trainer level, each with that level's
+    TAMER-only line, and SARSA-only in every panel; the trainer field's own robustness
+    figure has one panel. Read back from files."""
+    from tamerbench.report import render
+    from tamerbench.results import load
+
+    frame = synth(betas=(1.0, 2.0), runs=4, episodes=12, mistakes=(0.0, 0.4))
+    loaded = load(write_results(tmp_path, frame, MANIFEST))
+    runs = render.context(loaded, MANIFEST).runs
+    by_beta = render._sweep_facet(runs, "beta")
+    want = {"sarsa": {""}, "tamer": {"mistake_prob=0", "mistake_prob=0.4"},
+            "action_biasing": {"mistake_prob=0", "mistake_prob=0.4"}}
+    assert {t: set(by_beta[runs["technique"] == t]) for t in want} == want
+    # within one panel a β line holds one trainer level only
+    ab = runs[runs["technique"] == "action_biasing"].assign(facet=by_beta)
+    assert (ab.groupby(["facet", "beta"])["trainer_mistake_prob"].nunique() == 1).all()
+    assert set(render._sweep_facet(runs, "trainer_mistake_prob")) == {""}
+    build_report(loaded, MANIFEST, tmp_path / "r", workers=0)
+    md = (tmp_path / "r" / "report.md").read_text()
+    assert "metrics against beta per trainer" in md
+    assert "metrics against trainer_mistake_prob per trainer" not in md

@@ -499,18 +499,20 @@ def _sensitivity(doc: Doc, ctx: Context, task: str) -> None:
         return
     mixed = runs["mode"].nunique() > 1
     series = runs["technique"] + (" (" + runs["mode"] + ")" if mixed else "")
-    runs = runs.assign(series=series, facet=_facet(runs))
-    facets = sorted(f for f in runs["facet"].unique() if f) or [""]
+    runs = runs.assign(series=series)
+    facet_of = {p: _sweep_facet(runs, p) for p, _ in axes}
     # a parameter is drawn only where it varies within a facet's series: one that varies
     # only between facets (a trainer field set by each facet's preset) has no line to draw
-    swept_by = {p: runs.groupby(["facet", "series"])[p].transform("nunique") > 1
-                for p, _ in axes}
+    swept_by = {p: runs.assign(facet=facet_of[p]).groupby(["facet", "series"])[p]
+                .transform("nunique") > 1 for p, _ in axes}
     axes = [(p, kind) for p, kind in axes if swept_by[p].any()]
     if not axes:
         return
     doc.heading(3, f"{ctx.prefix}Sensitivity and robustness")
     for param, kind in axes:
         swept = swept_by[param]
+        runs = runs.assign(facet=facet_of[param])
+        facets = sorted(f for f in runs["facet"].unique() if f) or [""]
         shown = runs[swept | runs["technique"].isin(claims.BASELINES)]
         shown = _spread_baselines(shown, facets)
         summ = stats.summarize(shown, by=["facet", "series", "technique", param])
@@ -544,6 +546,32 @@ def _edge_note(doc: Doc, ctx: Context, param: str) -> None:
                  "under-rated; widen the grid to bracket their optimum.")
     else:
         doc.para(f"Every swept technique's best {param} lies inside its tested range ({how}).")
+
+
+def _sweep_facet(runs: pd.DataFrame, param: str) -> pd.Series:
+    """Per run the panel of ``param``'s sensitivity figure: its Ĥ or trainer (:func:`_facet`).
+
+    Where every technique has one Ĥ file and one preset but a trainer field other than
+    ``param`` differs between conditions (a study crossing trainer levels, e.g. attention),
+    each level is its own panel ("attend=0.3"): a line never pools two trainers' Ĥ (paper
+    Fig. 3 draws one Ĥ per panel). Fields drawn per replicate (a population) and ``param``
+    itself are not levels; a run without those fields (SARSA-only) has no panel and is
+    drawn in every one.
+    """
+    base = _facet(runs)
+    if (base != "").any():
+        return base
+    others = runs[~runs["technique"].isin(claims.BASELINES)]
+    drawn = set().union(*claims.drawn_columns(runs)) if len(runs) else set()
+    fields = [c for c in claims.robustness_axes(runs)
+              if c != param and c not in drawn and others[c].nunique(dropna=True) > 1]
+    if not fields:
+        return base
+
+    def label(row: pd.Series) -> str:
+        return ", ".join(f"{c[8:]}={row[c]:g}" for c in fields if pd.notna(row[c]))
+
+    return runs[fields].apply(label, axis=1).astype(object)
 
 
 def _spread_baselines(shown: pd.DataFrame, facets: list[str]) -> pd.DataFrame:
