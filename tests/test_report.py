@@ -464,3 +464,25 @@ def test_beta_sensitivity_has_a_panel_per_trainer_level_never_pooling_two(tmp_pa
     md = (tmp_path / "r" / "report.md").read_text()
     assert "metrics against beta per trainer" in md
     assert "metrics against trainer_mistake_prob per trainer" not in md
+
+
+def test_learning_curve_panels_split_by_trainer_level_when_a_technique_crowds_one(tmp_path):
+    """Four β x two trainer levels put eight action-biasing lines in one panel: the panels
+    split by level, each with its own TAMER-only and SARSA-only, none over the line limit."""
+    from tamerbench.report import claims, render
+    from tamerbench.results import load
+
+    frame = synth(betas=(1.0, 2.0, 3.0, 4.0), runs=3, episodes=12, mistakes=(0.0, 0.4))
+    runs = render.context(load(write_results(tmp_path, frame, MANIFEST)), MANIFEST).runs
+    levels = dict(zip(runs["condition"], render._sweep_facet(runs, ""), strict=True))
+    panels = render._panels(claims.conditions(runs), False, levels)
+    assert [p.title for p in panels] == ["action_biasing, mistake_prob=0",
+                                         "action_biasing, mistake_prob=0.4"]
+    for p, m in zip(panels, ("m=0", "m=0.4"), strict=True):
+        assert len(p.conditions) == 6 <= render.MAX_LINES + 1
+        assert {c for c in p.conditions if c.startswith("action")} == \
+            {f"action_biasing b={b} {m}" for b in (1, 2, 3, 4)}
+        assert "sarsa" in p.conditions and f"tamer {m}" in p.conditions
+    # without the levels (or with few lines) the panels are as before
+    assert [p.title for p in render._panels(claims.conditions(runs), False)] == \
+        ["action_biasing", "tamer"]

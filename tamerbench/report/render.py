@@ -317,9 +317,20 @@ def _facet(conds: pd.DataFrame) -> pd.Series:
     return pd.Series("", index=conds.index)
 
 
-def _panels(conds: pd.DataFrame, simultaneous: bool) -> list[figures.Panel]:
-    """One panel, or one per technique x Ĥ/trainer with the matched baselines in each."""
+def _panels(conds: pd.DataFrame, simultaneous: bool,
+            levels: Mapping[str, str] | None = None) -> list[figures.Panel]:
+    """One panel, or one per technique x Ĥ/trainer with the matched baselines in each.
+
+    ``levels``: condition -> trainer level (:func:`_sweep_facet`). Where the study has one Ĥ
+    source and a technique would put more than MAX_LINES conditions in one panel, its
+    panels are split by level, each with that level's TAMER-only.
+    """
     conds = conds.assign(facet=_facet(conds))
+    if levels and (conds["facet"] == "").all():
+        level = conds["condition"].map(levels).fillna("").astype(object)
+        crowded = conds[~conds["technique"].isin(claims.BASELINES)].groupby("technique").size()
+        if (level != "").any() and (crowded > MAX_LINES).any():
+            conds = conds.assign(facet=level)
     sarsa = list(conds.loc[conds["technique"] == "sarsa", "condition"])
     tamer = conds[conds["technique"] == "tamer"]
     tamer_is_base = (tamer.groupby("facet").size() <= 1).all() if len(tamer) else True
@@ -364,12 +375,13 @@ def _curves(doc: Doc, ctx: Context, task: str) -> None:
         summary = summary.assign(low=summary["low"].clip(*bounds),
                                  high=summary["high"].clip(*bounds))
     per_mode = _mode_conditions(conds)
+    levels = dict(zip(ctx.runs["condition"], _sweep_facet(ctx.runs, ""), strict=True))
     for mode, mc in per_mode.items():
         suffix = mode if len(per_mode) > 1 else ""
         sim = mode == "simultaneous"
         windows = {r.condition: (int(r.train_start), int(r.train_start + r.train_episodes - 1))
                    for r in mc.itertuples() if sim and r.train_episodes > 0}
-        panels = _panels(mc, sim)
+        panels = _panels(mc, sim, levels)
         styles: dict[str, dict[str, object]] = {}
         for p in panels:
             techs = mc.set_index("condition").loc[list(p.conditions), "technique"]
