@@ -486,3 +486,24 @@ def test_learning_curve_panels_split_by_trainer_level_when_a_technique_crowds_on
     # without the levels (or with few lines) the panels are as before
     assert [p.title for p in render._panels(claims.conditions(runs), False)] == \
         ["action_biasing", "tamer"]
+
+
+@pytest.mark.parametrize("label", [
+    "b=1", "trainer.attend=0.15 cs=200.0 train_start=26 train_episodes=8"])
+def test_curve_legends_stay_within_their_panel_pair(label):
+    """Two legend columns only where the labels fit: a legend never runs into the next panel."""
+    from tamerbench.report import figures
+
+    conds = [f"action_biasing {label} {i}" for i in range(5)] + ["sarsa"]
+    ep = np.arange(1, 61)
+    summary = pd.concat([pd.DataFrame(dict(condition=c, episode=ep, mean=-100.0 + ep,
+                                           low=-110.0 + ep, high=-90.0 + ep)) for c in conds])
+    styles = figures.line_styles(pd.DataFrame(dict(condition=conds,
+                                                   technique=["action_biasing"] * 5 + ["sarsa"])),
+                                 ["sarsa"])
+    panels = [figures.Panel("action_biasing", tuple(conds)), figures.Panel("tamer", ("sarsa",))]
+    fig = figures.learning_curves(figures.Curves(summary, panels, styles, {}, 30, "95% CI"), "t")
+    fig.canvas.draw()
+    legend = fig.axes[0].get_legend()
+    width = legend.get_window_extent(fig.canvas.get_renderer()).width / fig.dpi
+    assert width <= 6.6  # one panel pair (whole run and zoom) is 6.6 inches wide

@@ -164,10 +164,13 @@ def learning_curves(curves: Curves, title: str) -> Figure:
     per = 2 if curves.zoom else 1
     entries = max(len(p.conditions) + any(c in curves.windows for c in p.conditions)
                   for p in curves.panels)
-    legend_h = -(-entries // 2) * 0.15
+    pair_w = 6.6 if per == 2 else 5.2
+    # two legend columns where the longest label fits in half a panel, else one
+    labels = [_panel_label(p, c) for p in curves.panels for c in p.conditions]
+    ncol = 2 if _text_width(labels) + 0.45 <= pair_w / 2 else 1
+    legend_h = -(-entries // ncol) * 0.15
     ax_h, below, top = 1.9, 0.45, 0.55  # axes height; ticks + xlabel below it; titles above
     row_h = ax_h + below + legend_h + 0.35
-    pair_w = 6.6 if per == 2 else 5.2
     width, height = pair_w * pairs, top + rows * row_h - 0.25
     fig = _figure(width, height, layout=None)
     lines = _by_condition(curves.summary)
@@ -179,7 +182,8 @@ def learning_curves(curves: Curves, title: str) -> Figure:
         y = height - top - r * row_h - ax_h
         x = c * pair_w + left
         ax = fig.add_axes((x / width, y / height, main_w / width, ax_h / height))
-        _curve_panel(ax, curves, panel, lines, zoom_out=per == 2, legend_at=-below / ax_h)
+        _curve_panel(ax, curves, panel, lines, zoom_out=per == 2, legend_at=-below / ax_h,
+                     ncol=ncol)
         if per == 2:
             zx = x + main_w + gap
             _curve_panel(fig.add_axes((zx / width, y / height, zoom_w / width, ax_h / height)),
@@ -188,9 +192,15 @@ def learning_curves(curves: Curves, title: str) -> Figure:
     return fig
 
 
+def _panel_label(panel: Panel, cond: str) -> str:
+    """A condition's legend label in ``panel``: without the panel's technique in front."""
+    tech = panel.title.split(",")[0]
+    return cond[len(tech) + 1:] if tech and cond.startswith(tech + " ") else cond
+
+
 def _curve_panel(ax: Axes, curves: Curves, panel: Panel, lines: Mapping[str, np.ndarray],
                  zoom_out: bool = False, last: int | None = None,
-                 legend_at: float = -0.2) -> None:
+                 legend_at: float = -0.2, ncol: int = 2) -> None:
     later = []
     for cond in panel.conditions:
         c = lines.get(cond)
@@ -200,9 +210,7 @@ def _curve_panel(ax: Axes, curves: Curves, panel: Panel, lines: Mapping[str, np.
             c = c[:, c[0] <= last]
         later.append(c[1, c[0] > curves.zoom])
         style = curves.styles[cond]
-        tech = panel.title.split(",")[0]
-        label = cond[len(tech) + 1:] if tech and cond.startswith(tech + " ") else cond
-        ax.plot(c[0], c[1], label=label, **style)
+        ax.plot(c[0], c[1], label=_panel_label(panel, cond), **style)
         ax.fill_between(c[0], c[2], c[3], color=style["color"], alpha=0.15, lw=0)
         if cond in curves.windows:
             lo, hi = curves.windows[cond]
@@ -219,7 +227,7 @@ def _curve_panel(ax: Axes, curves: Curves, panel: Panel, lines: Mapping[str, np.
 
         handles.append(Patch(color="0.6", alpha=0.3, lw=0))
         labels.append("shaded: training window")
-    ax.legend(handles, labels, loc="upper left", bbox_to_anchor=(0.0, legend_at), ncol=2,
+    ax.legend(handles, labels, loc="upper left", bbox_to_anchor=(0.0, legend_at), ncol=ncol,
               frameon=False, borderaxespad=0.0)
 
 
