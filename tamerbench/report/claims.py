@@ -263,6 +263,7 @@ def drawn_columns(runs: pd.DataFrame) -> pd.Series:
     pairing (:func:`prior_pairs`) matches conditions across them.
     """
     cols = [c for c in runs.columns if c.startswith("trainer_")]
+    cols = [c for c in cols if runs[c].nunique(dropna=False) > 1]  # constant: never drawn
     if not cols or "condition" not in runs or runs.empty:
         return pd.Series([()] * len(runs), index=runs.index, dtype=object)
     keys = [k for k in ("study", "task", "condition") if k in runs]

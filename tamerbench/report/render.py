@@ -574,9 +574,10 @@ def _sweep_facet(runs: pd.DataFrame, param: str) -> pd.Series:
     if (base != "").any():
         return base
     others = runs[~runs["technique"].isin(claims.BASELINES)]
-    drawn = set().union(*claims.drawn_columns(runs)) if len(runs) else set()
     fields = [c for c in claims.robustness_axes(runs)
-              if c != param and c not in drawn and others[c].nunique(dropna=True) > 1]
+              if c != param and others[c].nunique(dropna=True) > 1]
+    drawn = set().union(*claims.drawn_columns(runs)) if fields else set()
+    fields = [c for c in fields if c not in drawn]
     if not fields:
         return base
 
