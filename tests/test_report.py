@@ -474,7 +474,7 @@ def test_learning_curve_panels_split_by_trainer_level_when_a_technique_crowds_on
 
     frame = synth(betas=(1.0, 2.0, 3.0, 4.0), runs=3, episodes=12, mistakes=(0.0, 0.4))
     runs = render.context(load(write_results(tmp_path, frame, MANIFEST)), MANIFEST).runs
-    levels = dict(zip(runs["condition"], render._sweep_facet(runs, ""), strict=True))
+    levels = dict(zip(runs["condition"], render._sweep_facet(runs), strict=True))
     panels = render._panels(claims.conditions(runs), False, levels)
     assert [p.title for p in panels] == ["action_biasing, mistake_prob=0",
                                          "action_biasing, mistake_prob=0.4"]

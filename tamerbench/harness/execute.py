@@ -786,20 +786,17 @@ def run_study(study: Study, out_root: str | Path = "results", backend: str = "ra
 
 def _nothing_to_do(store: results.Store, noted: dict[str, Any], progress: bool) -> None:
     """Every run is done: record checks, and an extended text even if it adds no run."""
+    extended = store.extend_from is not None  # the manifest holds the new text (Store._extend)
     try:
         moved = store.ensure_params()
+        if moved:
+            noted = {**noted, "set_aside": noted.get("set_aside", []) + moved}
+        if noted or extended or store.manifest.get("status") != "complete":
+            store.manifest.update(status="complete", runs_done=len(store.done))
+            store.manifest.setdefault("checks", []).append({"at": results.now(), **noted})
+            store.write_manifest()
     except OSError as exc:
         raise RunError(f"cannot write results: {results.io_reason(exc)}") from None
-    if moved:
-        noted = {**noted, "set_aside": noted.get("set_aside", []) + moved}
-    extended = store.extend_from is not None  # the manifest holds the new text (Store._extend)
-    if noted or extended or store.manifest.get("status") != "complete":
-        store.manifest.update(status="complete", runs_done=len(store.done))
-        store.manifest.setdefault("checks", []).append({"at": results.now(), **noted})
-        try:
-            store.write_manifest()
-        except OSError as exc:
-            raise RunError(f"cannot write results: {results.io_reason(exc)}") from None
     _say(progress, f"{store.root}: all {len(store.run_ids)} runs done; nothing to run"
                    + ("; the manifest now holds this study text" if extended else ""))
 

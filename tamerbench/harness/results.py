@@ -923,13 +923,12 @@ def _assemble(found: Inspection) -> pd.DataFrame:
             empty = all(v is None for v in col)  # a null column: numpy fills with None
             values = nulls if empty else np.repeat(col.to_numpy(), counts)
             return pd.Series(values, dtype=object, copy=False)
-        values = col.array
-        if len(col) and pa.types.is_large_string(getattr(values, "_pa_array", pa.array([])).type) \
+        if pd.api.types.is_string_dtype(col.dtype) and len(col) \
                 and col.nunique(dropna=False) == 1 and col.iloc[0] is not None:
             # a string constant over the study: repeated by pyarrow, not gathered row by row
-            return pd.array(pa.repeat(pa.scalar(col.iloc[0], pa.large_string()), len(run)),
-                            dtype=col.dtype)
-        return values.take(run)
+            kind = pa.array(col.iloc[:1]).type
+            return pd.array(pa.repeat(pa.scalar(col.iloc[0], kind), len(run)), dtype=col.dtype)
+        return col.array.take(run)
 
     columns: dict[str, Any] = {}
     for c in SPEC_COLUMNS:

@@ -461,7 +461,7 @@ def condition_table(runs: pd.DataFrame, rng: np.random.Generator) -> pd.DataFram
     rows = []
     for study, task, cond in sorted({k[:3] for k in found}):
         row = dict(study=study, task=task, condition=cond,
-                   runs=int(found[(study, task, cond, *next(iter(_CELLS)))].n))
+                   runs=int(found[(study, task, cond, *_CELLS[0])].n))
         for metric, name in _CELLS:
             mlabel = LABELS[metric]
             row[f"{name.upper() if name == 'iqm' else name} of {mlabel} (95% CI)"] = \

@@ -375,7 +375,7 @@ def _curves(doc: Doc, ctx: Context, task: str) -> None:
         summary = summary.assign(low=summary["low"].clip(*bounds),
                                  high=summary["high"].clip(*bounds))
     per_mode = _mode_conditions(conds)
-    levels = dict(zip(ctx.runs["condition"], _sweep_facet(ctx.runs, ""), strict=True))
+    levels = dict(zip(ctx.runs["condition"], _sweep_facet(ctx.runs), strict=True))
     for mode, mc in per_mode.items():
         suffix = mode if len(per_mode) > 1 else ""
         sim = mode == "simultaneous"
@@ -560,8 +560,11 @@ def _edge_note(doc: Doc, ctx: Context, param: str) -> None:
         doc.para(f"Every swept technique's best {param} lies inside its tested range ({how}).")
 
 
-def _sweep_facet(runs: pd.DataFrame, param: str) -> pd.Series:
+def _sweep_facet(runs: pd.DataFrame, param: str | None = None) -> pd.Series:
     """Per run the panel of ``param``'s sensitivity figure: its Ĥ or trainer (:func:`_facet`).
+
+    Without ``param``, every trainer field that differs between conditions is a level (the
+    learning-curve panels' split).
 
     Where every technique has one Ĥ file and one preset but a trainer field other than
     ``param`` differs between conditions (a study crossing trainer levels, e.g. attention),
