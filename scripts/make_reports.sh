@@ -23,7 +23,7 @@ reports="$repo/reports"
 studies=(
   paper-seq-mc paper-seq-cp paper-sim-mc paper-sim-cp
   paper-seq-cp-expert paper-seq-cp-quality paper-sim-cp-quality paper-sim-mc-h2 paper-sim-mc-h2-30 paper-sim-cp-expert paper-sim-cp-expert-30
-  original-sim-mc sim-cp-cause-ab sim-cp-cause-cs
+  original-sim-mc sim-cp-cause-ab sim-cp-cause-cs cp-cutoff
 )
 for f in "$repo"/studies/robustness-*.toml; do studies+=("$(basename "$f" .toml)"); done
 

@@ -1,6 +1,6 @@
 """Time the parts of a SARSA step (RBF evaluation, Q sums, raising the traces), compiled.
 
-    python scripts/step_parts.py [--task cart_pole] [--reps 400] [--base CHECKOUT]
+    python scripts/step_parts.py [--task cart_pole] [--reps 400] [--cutoff 1e-6] [--base CHECKOUT]
 
 Featurises 40 fixed states near the middle of the task's state box on Knox's grid
 (cart pole 8^4, mountain car 40x40) and times compiled loops over them: RBF evaluation
@@ -9,7 +9,9 @@ alone, then with the Q values and slopes of every action, then also raising the 
 ``--base`` the same loops also run on ``features.py`` and ``sarsa.py`` of another checkout
 (for example a ``git worktree`` of an older commit), interleaved repetition by repetition
 in this one process, so that both versions meet the same load; the checksums printed
-show whether the two give the same bits. Uses an empty temporary numba cache.
+show whether the two give the same bits. ``--cutoff`` is ``sarsa.cutoff`` (kernels below it
+are not evaluated; default the engine's 1e-6); the kept kernels per state are printed.
+Uses an empty temporary numba cache.
 """
 
 from __future__ import annotations
@@ -37,6 +39,8 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--task", default="cart_pole", choices=("cart_pole", "mountain_car"))
     ap.add_argument("--reps", type=int, default=400)
+    ap.add_argument("--cutoff", type=float, default=1e-6,
+                    help="sarsa.cutoff: kernels below this are not evaluated (default 1e-6)")
     ap.add_argument("--base", help="another checkout whose engine to time beside this one")
     args = ap.parse_args(argv)
     os.environ.setdefault("NUMBA_CACHE_DIR", tempfile.mkdtemp(prefix="tamerbench-parts-"))
@@ -56,7 +60,7 @@ def main(argv: list[str] | None = None) -> int:
     grid = (8, 0.13, 0.0, 1.0) if args.task == "cart_pole" else (40, 0.08, -1.0, 1.0)
     n, rel, lo, hi = grid
     na = info.n_actions
-    rbf = features.make_rbf(info.low, info.high, n, rel, 0.1, lo, hi, 1e-6)
+    rbf = features.make_rbf(info.low, info.high, n, rel, 0.1, lo, hi, args.cutoff)
     rng = np.random.default_rng(0)
     unit = np.clip(rng.normal(0.5, 0.1, size=(40, info.low.shape[0])), 0.0, 1.0)
     states = info.low + unit * (info.high - info.low)
@@ -82,6 +86,10 @@ def main(argv: list[str] | None = None) -> int:
     lr = sarsa.make_learner(u0, 0.86 * 0.999)
     idx, val = np.zeros(rbf.max_active, np.int64), np.zeros(rbf.max_active)
     out, slope, acc = np.zeros(na), np.zeros(na), np.zeros(states.shape[0])
+    kept = [features.rbf_active(rbf, s, idx, val) for s in states]
+    print(f"cutoff {args.cutoff:g}: window {min(n, 2 * rbf.radius + 1)} cells per dimension, "
+          f"{rbf.max_active} candidates, kept {np.mean(kept):.0f} per state "
+          f"(min {min(kept)}, max {max(kept)})")
     runs = {}
     for name, (ft, sa) in versions.items():
         lr.u[:], lr.c[:], lr.scalars[0], lr.scalars[1] = u0, c0, 0.3, 1.0

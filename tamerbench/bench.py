@@ -42,6 +42,10 @@ CONFIGS: dict[str, tuple[str, RunSpec]] = {
                              sarsa=SarsaParams(rbf_per_dim=4, rel_width=0.5))),
     "cp-sarsa-8^4": ("SARSA(λ), cart pole rl-library, Knox's 8⁴ RBFs",
                      RunSpec(task="cart_pole", episodes=60)),
+    "cp-sarsa-8^4-cutoff-1e-3": ("SARSA(λ), cart pole rl-library, Knox's 8⁴ RBFs, kernels below "
+                                 "1e-3 dropped (sarsa.cutoff; the default is 1e-6)",
+                                 RunSpec(task="cart_pole", episodes=60,
+                                         sarsa=SarsaParams(cutoff=1e-3))),
     "mc-seq-ab-40x40": ("sequential action biasing, frozen linear Ĥ on 40×40 RBFs",
                         RunSpec(task="mountain_car", episodes=100, technique="action_biasing",
                                 beta=10.0, hhat=HhatParams(kind="linear"))),
@@ -61,6 +65,13 @@ CONFIGS: dict[str, tuple[str, RunSpec]] = {
                                   mode="simultaneous", cs=200.0, train_episodes=12,
                                   hhat=HhatParams(kind="knn"),
                                   trainer=TrainerParams("typical"))),
+    "cp-seq-ab-knn-8^4-cutoff-1e-3": ("cp-seq-ab-knn-8^4 with kernels below 1e-3 dropped "
+                                      "(sarsa.cutoff)",
+                                      RunSpec(task="cart_pole", episodes=60,
+                                              technique="action_biasing", beta=10.0,
+                                              train_episodes=10, hhat=HhatParams(kind="knn"),
+                                              trainer=TrainerParams("typical"),
+                                              sarsa=SarsaParams(cutoff=1e-3))),
 }
 
 #: The configuration that is also timed on the pure-Python path (kept short).
@@ -271,13 +282,14 @@ def bench(only: list[str] | None = None, quick: bool = False,
 
 def format_table(rows: list[dict[str, Any]]) -> str:
     """Plain-text table of benchmark rows (k-NN row: queries/s and microseconds per query)."""
-    head = (f"{'configuration':<18} {'path':<34} {'steps/s':>12} {'us/step':>8} "
+    w = max([len("configuration"), *(len(r["name"]) for r in rows)])
+    head = (f"{'configuration':<{w}} {'path':<34} {'steps/s':>12} {'us/step':>8} "
             f"{'compile s':>10} {'load s':>7}")
     lines = [head, "-" * len(head)]
     for r in rows:
         comp = f"{r['compile_s']:.2f}" if "compile_s" in r else "-"
         load = f"{r['load_s']:.2f}" if "load_s" in r else "-"
-        lines.append(f"{r['name']:<18} {r['path']:<34} {r['steps_per_s']:>12,.0f} "
+        lines.append(f"{r['name']:<{w}} {r['path']:<34} {r['steps_per_s']:>12,.0f} "
                      f"{1e6 / r['steps_per_s']:>8.2f} {comp:>10} {load:>7}")
     return "\n".join(lines)
 

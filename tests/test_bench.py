@@ -153,3 +153,21 @@ def test_time_studies_runs_a_study_on_ray(capsys):
     conditions = len(load_study(ROOT / "studies" / "paper-sim-mc.toml").conditions)  # 5 > 2
     assert row["study"] == "paper-sim-mc" and row["runs"] == conditions and row["steps"] > 0
     assert row["compute_s"] > 0 and 0 <= row["ray_share"] <= 1
+
+
+def test_cutoff_rows_differ_from_their_base_row_only_in_the_cutoff():
+    from dataclasses import replace
+
+    for name, base in (("cp-sarsa-8^4-cutoff-1e-3", "cp-sarsa-8^4"),
+                       ("cp-seq-ab-knn-8^4-cutoff-1e-3", "cp-seq-ab-knn-8^4")):
+        spec, ref = bench.CONFIGS[name][1], bench.CONFIGS[base][1]
+        assert spec.sarsa.cutoff == 1e-3 != ref.sarsa.cutoff
+        assert replace(spec, sarsa=ref.sarsa) == ref
+
+
+def test_table_columns_stay_aligned_with_long_row_names():
+    rows = [{"name": n, "path": "compiled", "steps_per_s": 123456.0}
+            for n in ("mc-sarsa-8x8", "cp-seq-ab-knn-8^4-cutoff-1e-3")]
+    lines = bench.format_table(rows).splitlines()
+    assert len({len(line) for line in lines}) == 1
+    assert len({line.index("compiled") for line in lines[2:]}) == 1
