@@ -19,6 +19,7 @@ from tamerbench.harness.results import (  # noqa: F401
     Store,
     Unit,
     WriteError,
+    broadcast,
     check_arrays,
     checksum,
     git_commit,

@@ -40,7 +40,7 @@ import os
 import socket
 import subprocess
 import time
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -835,16 +835,28 @@ def open_store(study: Study, out_root: str | Path, resume: bool = False,
 
 @dataclass
 class Results:
-    """A results folder read for analysis: the tidy frame, the manifest, and warnings."""
+    """A results folder read for analysis: the tidy frame, the manifest, and warnings.
+
+    ``constants`` (a lean read only, else no columns): one row holding the parameter
+    columns that :func:`read` left out of ``frame`` because every run has the same value
+    (dtype as in a full frame); ``columns``: the full frame's column names, in order.
+    """
 
     frame: pd.DataFrame
     manifest: dict[str, Any]
     warnings: list[str]
     inspection: Inspection
+    constants: pd.DataFrame = field(default_factory=pd.DataFrame)
+    columns: tuple[str, ...] = ()
 
 
-def read(directory: str | Path, skip_bad: bool = False) -> Results:
+def read(directory: str | Path, skip_bad: bool = False, lean: bool = False) -> Results:
     """Verify and load a results folder; collect what a report of it must warn about.
+
+    ``lean``: leave out of the frame every parameter column outside :data:`SPEC_COLUMNS`
+    whose value is the same for every run (``Results.constants`` holds them). A study
+    varies few of its ~80 parameters, so the frame is about a third of the full one's
+    size; the report reads results this way (docs/report.md, Speed).
 
     Raises:
         UserError: not a results folder, a malformed manifest, or files that fail
@@ -868,9 +880,15 @@ def read(directory: str | Path, skip_bad: bool = False) -> Results:
                             "them")
         warnings.append(f"{len(found.bad)} results file(s) fail verification and are left out "
                         f"of this report: {listed}{more}")
-    frame = _assemble(found)
-    warnings += _warnings(found, frame)
-    return Results(frame, found.manifest, warnings, found)
+    frame, constants, columns = _assemble(found, lean)
+    warnings += _warnings(found, frame, columns)
+    return Results(frame, found.manifest, warnings, found, constants, columns)
+
+
+def broadcast(constants: pd.DataFrame, n: int) -> dict[str, Any]:
+    """Each column of the one-row ``constants`` (a lean read's) repeated ``n`` times, dtype kept."""
+    zeros = np.zeros(n, dtype=np.intp)
+    return {c: pd.Series(constants[c].array.take(zeros), copy=False) for c in constants.columns}
 
 
 def load(directory: str | Path, skip_bad: bool = False) -> pd.DataFrame:
@@ -886,9 +904,11 @@ def load(directory: str | Path, skip_bad: bool = False) -> pd.DataFrame:
     return read(directory, skip_bad=skip_bad).frame
 
 
-def _assemble(found: Inspection) -> pd.DataFrame:
+def _assemble(found: Inspection, lean: bool = False
+              ) -> tuple[pd.DataFrame, pd.DataFrame, tuple[str, ...]]:
+    """The episode frame, its left-out constant columns (lean) and the full column order."""
     if not found.units:
-        return pd.DataFrame(columns=list(COLUMNS))
+        return pd.DataFrame(columns=list(COLUMNS)), pd.DataFrame(), COLUMNS
     params = found.params.to_pandas() if found.params is not None else None
     old = [u for u in found.units if u.fmt != FORMAT]
     if old:
@@ -934,8 +954,12 @@ def _assemble(found: Inspection) -> pd.DataFrame:
     for c in SPEC_COLUMNS:
         columns[c] = spread(c) if c in params else np.full(len(run), None)
     columns |= {c: eps[c].array for c in eps.columns}
-    columns |= {c: spread(c) for c in params.columns if c not in SPEC_COLUMNS}
-    return pd.DataFrame(columns, copy=False)
+    rest = [c for c in params.columns if c not in SPEC_COLUMNS]
+    names = (*columns, *rest)
+    constant = [c for c in rest if params[c].nunique(dropna=False) <= 1] if lean else []
+    columns |= {c: spread(c) for c in rest if c not in constant}
+    return (pd.DataFrame(columns, copy=False),
+            params[constant].iloc[:1].reset_index(drop=True), names)
 
 
 def _episode_table(units: list[Unit], param_names: set[str]) -> pa.Table:
@@ -968,8 +992,8 @@ def _looks_like_param(name: str) -> bool:
     return name in _param_names() or name.split("_", 1)[0] in NESTED
 
 
-def _warnings(found: Inspection, frame: pd.DataFrame) -> list[str]:
-    """What a report of these results must say at its top."""
+def _warnings(found: Inspection, frame: pd.DataFrame, columns: Sequence[str] = ()) -> list[str]:
+    """What a report of these results must say at its top (``columns``: the full frame's)."""
     m, out = found.manifest, []
     planned = len(m.get("run_ids", [])) or len(found.done)
     done = frame["run_id"].nunique() if len(frame) else 0
@@ -998,22 +1022,25 @@ def _warnings(found: Inspection, frame: pd.DataFrame) -> list[str]:
     if len(commits) > 1:
         out.append(f"runs were computed by {len(commits)} different commits "
                    f"({', '.join(sorted(c[:10] for c in commits))})")
-    out += _column_warnings(found.units, frame)
+    out += _column_warnings(found.units, frame, columns)
     return out
 
 
-def _column_warnings(units: list[Unit], frame: pd.DataFrame) -> list[str]:
+def _column_warnings(units: list[Unit], frame: pd.DataFrame,
+                     columns: Sequence[str] = ()) -> list[str]:
     """Parameter columns absent from the frame, and record columns absent from some files.
 
     A record column counts as missing for the runs of a file whose table lacks it, not for
-    runs that stored NaN in it (no Ĥ, no phase 1: a value, not a gap).
+    runs that stored NaN in it (no Ĥ, no phase 1: a value, not a gap). ``columns``: the
+    full frame's column names where ``frame`` is lean (default: its own).
     """
     if frame.empty:
         return []
-    missing = [c for c in sorted(_param_names()) if c not in frame.columns]
+    names = list(columns) or list(frame.columns)
+    missing = [c for c in sorted(_param_names()) if c not in names]
     out = [f"columns missing (results of another package version?): {', '.join(missing[:8])}"
            + (f" and {len(missing) - 8} more" if len(missing) > 8 else "")] if missing else []
-    extras = [c for c in frame.columns if c not in COLUMNS and c not in _param_names()]
+    extras = [c for c in names if c not in COLUMNS and c not in _param_names()]
     runs = frame["run_id"].nunique()
     for c in extras:
         empty = sum(len(u.runs) for u in units if c not in u.table.column_names)

@@ -707,12 +707,19 @@ def _provenance(doc: Doc, ctx: Context) -> None:
 
 def context(episodes: pd.DataFrame, manifest: Mapping[str, Any] | Sequence[Mapping[str, Any]],
             band: str = "ci", end_window: int | Mapping[str, int] | None = None,
-            alpha: float = 0.05, seed: int = 0) -> Context:
-    """The :class:`Context` of an episode frame and its manifest(s) (see :func:`render`)."""
+            alpha: float = 0.05, seed: int = 0, constants: pd.DataFrame | None = None,
+            order: Sequence[str] = ()) -> Context:
+    """The :class:`Context` of an episode frame and its manifest(s) (see :func:`render`).
+
+    ``constants``, ``order``: those of a lean frame (:func:`read_folders`); the run frame
+    is then the full frame's, and the episode frame stays lean.
+    """
     if band not in BAND_LABELS:
         raise ValueError(f"band must be one of {', '.join(BAND_LABELS)}, got {band!r}")
     manifests = [manifest] if isinstance(manifest, Mapping) else list(manifest)
-    runs = stats.per_run_metrics(episodes, end_window, columns=claims.parameter_columns(episodes))
+    names = pd.DataFrame(columns=list(order)) if len(order) else episodes
+    runs = stats.per_run_metrics(episodes, end_window, columns=claims.parameter_columns(names),
+                                 constants=constants, order=order)
     return Context(episodes, runs, manifests, band, alpha, np.random.default_rng(seed))
 
 
@@ -727,7 +734,8 @@ def figure_workers() -> int:
 def render(episodes: pd.DataFrame, manifest: Mapping[str, Any] | Sequence[Mapping[str, Any]],
            band: str = "ci", end_window: int | Mapping[str, int] | None = None,
            alpha: float = 0.05, seed: int = 0, warnings: Sequence[str] = (),
-           workers: int | figures.Painter | None = None) -> Doc:
+           workers: int | figures.Painter | None = None,
+           constants: pd.DataFrame | None = None, order: Sequence[str] = ()) -> Doc:
     """The report of the episode frame ``episodes`` as a :class:`Doc` (nothing written).
 
     ``manifest``: the study's manifest, or one per study when ``episodes`` holds several
@@ -737,11 +745,13 @@ def render(episodes: pd.DataFrame, manifest: Mapping[str, Any] | Sequence[Mappin
     ``workers``: processes drawing figures while the statistics are computed (default
     :func:`figure_workers`; 0 draws each figure in this process when it is added), or a
     :class:`figures.Painter` already started. The report is the same either way.
+    ``constants``, ``order``: a lean frame's (:func:`read_folders`); the report is the one
+    of the full frame.
     """
     painter = workers if isinstance(workers, figures.Painter) else \
         figures.Painter(figure_workers() if workers is None else workers)
     doc = Doc(painter=painter)
-    ctx = context(episodes, manifest, band, end_window, alpha, seed)
+    ctx = context(episodes, manifest, band, end_window, alpha, seed, constants, order)
     try:
         _sections(doc, ctx, warnings)
     finally:
@@ -777,7 +787,7 @@ def build_report(episodes: pd.DataFrame,
     there by an earlier report are removed (other files are left alone).
 
     ``options`` are those of :func:`render` (band, end_window, alpha, seed, warnings,
-    workers).
+    workers, constants, order).
     """
     out = Path(out)
     doc = render(episodes, manifest, **options)
@@ -807,6 +817,70 @@ def remove_stale_figures(folder: Path, keep: set[str]) -> list[str]:
     return [p.name for p in stale]
 
 
+@dataclass
+class Loaded:
+    """Results folders read for a report (:func:`read_folders`).
+
+    ``frame``: the episode frame of every folder; ``manifests`` and ``warnings``: theirs.
+    A lean read leaves out of ``frame`` the parameter columns whose value is the same in
+    every run of every folder: ``constants`` holds them (one row), ``order`` is the full
+    frame's column order (else both are empty).
+    """
+
+    frame: pd.DataFrame
+    manifests: list[dict[str, Any]]
+    warnings: list[str]
+    constants: pd.DataFrame = field(default_factory=pd.DataFrame)
+    order: tuple[str, ...] = ()
+
+
+def read_folders(folders: Sequence[str | Path], skip_bad: bool = False,
+                 lean: bool = False) -> Loaded:
+    """Read, verify and combine several results folders (see :func:`load_results`).
+
+    ``lean``: as ``tamerbench.harness.results.read``'s, over all the folders: a column
+    constant in every folder with one value stays out of the frame; one that is constant
+    in some folders only is put back into their frames before they are combined.
+
+    Raises:
+        UserError: a folder without results files or episodes, a file that fails
+            verification (unless ``skip_bad``), or two folders of one study.
+    """
+    from tamerbench.harness import results
+
+    got, warnings = [], []
+    for src in map(Path, folders):
+        if not results.run_files(src):
+            raise UserError(f"no results in {src} (expected {src / 'episodes'}/*.parquet)")
+        one = results.read(src, skip_bad=skip_bad, lean=lean)
+        if one.frame.empty:
+            raise UserError(f"no episodes in the results of {src}")
+        got.append(one)
+        who = f"{src}: " if len(folders) > 1 else ""
+        warnings += [f"{who}{w}" for w in one.warnings]
+    manifests = [g.manifest for g in got]
+    names = [str(m.get("study")) for m in manifests]
+    dup = sorted({n for n in names if names.count(n) > 1})
+    if dup:
+        raise UserError(f"results of study {dup[0]} given twice; pass each study's folder once")
+    if len(got) == 1:
+        return Loaded(got[0].frame, manifests, warnings, got[0].constants, got[0].columns)
+    if not lean:
+        return Loaded(pd.concat([g.frame for g in got], ignore_index=True), manifests, warnings)
+    first = got[0].constants
+    common = [c for c in first.columns
+              if all(c in g.constants.columns and g.constants[c].dtype == first[c].dtype
+                     and g.constants[c].equals(first[c]) for g in got)]
+    frames = []
+    for g in got:
+        back = g.constants[[c for c in g.constants.columns if c not in common]]
+        frames.append(g.frame.assign(**results.broadcast(back, len(g.frame))))
+    order = tuple(dict.fromkeys(c for g in got for c in g.columns))
+    frame = pd.concat(frames, ignore_index=True)
+    frame = frame[[c for c in order if c in frame.columns]]
+    return Loaded(frame, manifests, warnings, first[common], order)
+
+
 def load_results(folders: Sequence[str | Path], skip_bad: bool = False
                  ) -> tuple[pd.DataFrame, list[dict[str, Any]], list[str]]:
     """The episode frame of several results folders, their manifests and the warnings.
@@ -818,25 +892,8 @@ def load_results(folders: Sequence[str | Path], skip_bad: bool = False
         UserError: a folder without results files or episodes, a file that fails
             verification (unless ``skip_bad``), or two folders of one study.
     """
-    from tamerbench.harness import results
-
-    frames, manifests, warnings = [], [], []
-    for src in map(Path, folders):
-        if not results.run_files(src):
-            raise UserError(f"no results in {src} (expected {src / 'episodes'}/*.parquet)")
-        got = results.read(src, skip_bad=skip_bad)
-        if got.frame.empty:
-            raise UserError(f"no episodes in the results of {src}")
-        frames.append(got.frame)
-        manifests.append(got.manifest)
-        who = f"{src}: " if len(folders) > 1 else ""
-        warnings += [f"{who}{w}" for w in got.warnings]
-    names = [str(m.get("study")) for m in manifests]
-    dup = sorted({n for n in names if names.count(n) > 1})
-    if dup:
-        raise UserError(f"results of study {dup[0]} given twice; pass each study's folder once")
-    frame = frames[0] if len(frames) == 1 else pd.concat(frames, ignore_index=True)
-    return frame, manifests, warnings
+    got = read_folders(folders, skip_bad)
+    return got.frame, got.manifests, got.warnings
 
 
 def cli_report(args: argparse.Namespace) -> int:
@@ -847,6 +904,7 @@ def cli_report(args: argparse.Namespace) -> int:
     process: the package is imported once for all of them.
     """
     folders = args.results_dir if isinstance(args.results_dir, list) else [args.results_dir]
+    _system_allocator()
     if getattr(args, "each", False):
         root = Path(args.out) if args.out else Path("reports")
         jobs = [([f], None, root) for f in folders]
@@ -859,18 +917,35 @@ def cli_report(args: argparse.Namespace) -> int:
     return 0
 
 
+def _system_allocator() -> None:
+    """Give Arrow the C library's allocator, unless ``ARROW_DEFAULT_MEMORY_POOL`` chooses one.
+
+    Arrow's default (mimalloc) hands the load's large buffers back to the system and
+    maps them anew, page by page, each time: measured on ``paper-seq-mc``, about two thirds
+    of the report's system CPU time (docs/report.md, Speed). The frames are the same.
+    """
+    import os
+
+    if "ARROW_DEFAULT_MEMORY_POOL" not in os.environ:
+        import pyarrow as pa
+
+        pa.set_memory_pool(pa.system_memory_pool())
+
+
 def _one_report(args: argparse.Namespace, folders: Sequence[str], out: Path | None,
                 root: Path) -> None:
     """Load ``folders`` and write their report to ``out`` (else ``root/<study>``)."""
     painter = figures.Painter(figure_workers())  # its worker starts up during the load
     try:
-        episodes, manifests, warnings = load_results(folders, getattr(args, "skip_bad", False))
+        got = read_folders(folders, getattr(args, "skip_bad", False), lean=True)
     except BaseException:
         painter.finish()
         raise
+    manifests, warnings = got.manifests, got.warnings
     out = out or root / str(manifests[0].get("study", Path(folders[0]).name))
-    build_report(episodes, manifests if len(manifests) > 1 else manifests[0], out,
-                 band=getattr(args, "band", "ci"), warnings=warnings, workers=painter)
+    build_report(got.frame, manifests if len(manifests) > 1 else manifests[0], out,
+                 band=getattr(args, "band", "ci"), warnings=warnings, workers=painter,
+                 constants=got.constants, order=got.order)
     for warning in warnings:
         print(f"tamerbench report: warning: {warning}", file=sys.stderr)
     print(f"wrote {out / 'report.md'}, {out / 'report.html'} and {out / 'figures'}/")

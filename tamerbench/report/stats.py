@@ -110,7 +110,8 @@ def promote_numeric(frame: pd.DataFrame) -> pd.DataFrame:
 
 def per_run_metrics(episodes: pd.DataFrame,
                     end_window: int | Mapping[str, int] | None = None,
-                    columns: Sequence[str] = ()) -> pd.DataFrame:
+                    columns: Sequence[str] = (), constants: pd.DataFrame | None = None,
+                    order: Sequence[str] = ()) -> pd.DataFrame:
     """The run frame: one row per ``run_id`` of the episode frame.
 
     Columns: the run's descriptors (RUN_COLUMNS, ``trainer_*``, ``hhat_*`` and the extra
@@ -118,7 +119,13 @@ def per_run_metrics(episodes: pd.DataFrame,
     ``episodes``, ``end_window`` (k), ``mean_reward`` (mean over counted episodes) and
     ``end_reward`` (mean of the last k counted episodes; k from ``end_window``: an int for
     every task, or a task -> k mapping over END_WINDOW).
+
+    ``constants`` and ``order``: for a lean episode frame (``tamerbench.harness.results.read``
+    with ``lean``), the parameter columns it left out (one row) and the full frame's column
+    order; the run frame is then the one the full frame gives.
     """
+    constants = constants if constants is not None else pd.DataFrame()
+    names = list(order) or list(episodes.columns)
     # Rows in (run_id, episode) order, found without sorting the whole (wide) frame: only
     # the runs' first rows and the rewards are taken.
     rows = np.arange(len(episodes))
@@ -129,12 +136,21 @@ def per_run_metrics(episodes: pd.DataFrame,
     codes, _ = pd.factorize(episodes["run_id"].to_numpy()[rows], sort=True)
     rows = rows[np.lexsort((episodes["episode"].to_numpy()[rows], codes))]
     codes = np.sort(codes)
-    want = (*RUN_COLUMNS, *trainer_columns(episodes), *hhat_columns(episodes), *columns)
-    desc = list(dict.fromkeys(c for c in want if c in episodes.columns))
+    want = (*RUN_COLUMNS, *(c for c in names if c.startswith("trainer_")),
+            *(c for c in names if c.startswith("hhat_")), *columns)
+    have = {*episodes.columns, *constants.columns}
+    desc = list(dict.fromkeys(c for c in want if c in have))
     starts = np.flatnonzero(np.r_[True, codes[1:] != codes[:-1]]) if len(rows) else \
         np.array([], dtype=int)
     ends = np.r_[starts[1:], len(rows)]
-    runs = episodes[["run_id", *desc]].iloc[rows[starts]].reset_index(drop=True)
+    runs = episodes[["run_id", *(c for c in desc if c in episodes.columns)]] \
+        .iloc[rows[starts]].reset_index(drop=True)
+    if len(constants.columns):
+        from tamerbench.harness.results import broadcast
+
+        kept = constants[[c for c in constants.columns if c in desc]]
+        runs = pd.concat([runs, pd.DataFrame(broadcast(kept, len(runs)))], axis=1)
+        runs = runs[["run_id", *desc]]
     runs = promote_numeric(runs)
     runs["episodes"] = ends - starts
     runs["end_window"] = [_window(t, end_window) for t in runs["task"]]
