@@ -117,3 +117,40 @@ def test_each_writes_one_report_per_folder_like_separate_commands(tmp_path, monk
     assert md.startswith("# tamerbench report: synth\n")
     assert cli.main(["report", str(a), "--each"]) == 0
     assert (tmp_path / "reports" / "synth" / "report.html").is_file()
+
+
+def test_each_writes_the_reports_before_a_folder_that_fails(tmp_path, monkeypatch) -> None:
+    a = write_results(tmp_path / "a", synth(betas=(1.0,), runs=3, episodes=12), MANIFEST)
+    (tmp_path / "empty").mkdir()
+    monkeypatch.chdir(tmp_path)
+    assert cli.main(["report", str(a), "empty", "--each", "--out", "each"]) == 2
+    assert (tmp_path / "each" / "synth" / "report.html").is_file()  # written before the error
+    assert cli.main(["report", str(a), "--out", "alone"]) == 0
+    assert (tmp_path / "each" / "synth" / "report.md").read_bytes() == \
+        (tmp_path / "alone" / "report.md").read_bytes()
+
+
+def _square(side: float):  # noqa: ANN202 - a matplotlib Figure
+    from tamerbench.report import figures
+
+    fig = figures._figure(side, side, layout=None)
+    fig.add_subplot().plot([0, side], [0, 1])
+    return fig
+
+
+@pytest.mark.parametrize("workers", [0, 1])
+def test_one_painter_serves_several_docs_whose_figure_names_collide(workers) -> None:
+    from tamerbench.report import figures
+
+    painter = figures.Painter(workers)
+    try:
+        first, second = render.Doc(painter=painter), render.Doc(painter=painter)
+        first.figure("f.png", figures.Drawing(_square, (1.0,)), "one")
+        second.figure("f.png", figures.Drawing(_square, (2.0,)), "two")
+        second.finish()
+        first.finish()
+    finally:
+        painter.shutdown()
+    assert first.figures["f.png"] == figures.Drawing(_square, (1.0,)).png()
+    assert second.figures["f.png"] == figures.Drawing(_square, (2.0,)).png()
+    assert first.figures["f.png"] != second.figures["f.png"]

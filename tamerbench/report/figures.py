@@ -485,18 +485,18 @@ class Painter:
 
     Worker processes are forked at once (they inherit the imported modules) and import
     matplotlib while the caller goes on loading results and computing; they draw while it
-    computes. :meth:`finish` draws in the caller what no worker has started yet (last
-    submitted first, while two or more wait, or any once the caller has matplotlib) and
-    returns every PNG by key. With ``workers`` 0, or where fork is not available,
-    drawings are drawn when submitted.
+    computes. :meth:`collect` returns the PNGs of some submitted drawings, drawing in the
+    caller what no worker has started yet (last submitted first, while two or more wait,
+    or any once the caller has matplotlib); the workers stay up, so one painter can serve
+    several reports in turn. :meth:`finish` collects everything and shuts the workers down.
+    With ``workers`` 0, or where fork is not available, drawings are drawn when submitted.
     """
 
     def __init__(self, workers: int = 1) -> None:
         import multiprocessing as mp
 
         self._pool = None
-        self._jobs: list[tuple[str, Drawing, Any]] = []
-        self._done: dict[str, bytes] = {}
+        self._jobs: list[Job] = []
         if workers > 0 and "fork" in mp.get_all_start_methods():
             from concurrent.futures import ProcessPoolExecutor
 
@@ -504,26 +504,51 @@ class Painter:
             for _ in range(workers):
                 self._pool.submit(_warm_up)
 
-    def submit(self, key: str, drawing: Drawing) -> None:
-        """Queue ``drawing`` under ``key`` (drawn now without workers)."""
+    def submit(self, key: str, drawing: Drawing) -> Job:
+        """Queue ``drawing`` under ``key`` (drawn now without workers); its :class:`Job`."""
         if self._pool is None:
-            self._done[key] = drawing.png()
+            job = Job(key, drawing, png=drawing.png())
         else:
-            self._jobs.append((key, drawing, self._pool.submit(_draw, drawing)))
+            job = Job(key, drawing, future=self._pool.submit(_draw, drawing))
+        self._jobs.append(job)
+        return job
 
-    def finish(self) -> dict[str, bytes]:
-        """Every submitted drawing's PNG by key; the workers are shut down."""
+    def collect(self, jobs: Sequence[Job]) -> dict[str, bytes]:
+        """The PNG of each of ``jobs`` by key, once all are drawn (see the class docstring)."""
         import sys
 
-        for key, drawing, job in reversed(self._jobs):
-            waiting = sum(not (j.running() or j.done()) for _, _, j in self._jobs)
-            if (waiting >= 2 or "matplotlib.figure" in sys.modules) and job.cancel():
-                self._done[key] = drawing.png()  # not started by a worker: draw it here
-        for key, _, job in self._jobs:
-            if key not in self._done:
-                self._done[key] = job.result()
-        self._jobs = []
+        for job in reversed(jobs):
+            waiting = sum(j.future is not None and not (j.future.running() or j.future.done())
+                          for j in jobs)
+            if job.png is None and job.future is not None and \
+                    (waiting >= 2 or "matplotlib.figure" in sys.modules) and job.future.cancel():
+                job.png = job.drawing.png()  # not started by a worker: draw it here
+        for job in jobs:
+            if job.png is None:
+                job.png = job.future.result()
+        done = {id(j) for j in jobs}
+        self._jobs = [j for j in self._jobs if id(j) not in done]
+        return {j.key: j.png for j in jobs}
+
+    def finish(self) -> dict[str, bytes]:
+        """Every drawing not yet collected, its PNG by key; the workers are shut down."""
+        try:
+            return self.collect(list(self._jobs))
+        finally:
+            self.shutdown()
+
+    def shutdown(self) -> None:
+        """Stop the workers (drawings not collected are lost)."""
         if self._pool is not None:
-            self._pool.shutdown()
+            self._pool.shutdown(cancel_futures=True)
             self._pool = None
-        return self._done
+
+
+@dataclass
+class Job:
+    """One submitted drawing: its key, and its PNG once drawn (else the worker's future)."""
+
+    key: str
+    drawing: Drawing
+    future: Any = None
+    png: bytes | None = None

@@ -65,6 +65,7 @@ class Doc:
     painter: figures.Painter | None = None
     _ids: dict[str, int] = field(default_factory=dict)
     _slots: dict[str, tuple[int, str]] = field(default_factory=dict)
+    _jobs: list[figures.Job] = field(default_factory=list)
 
     def heading(self, level: int, text: str) -> str:
         """Add a heading of ``level`` (1 = title); levels 2 and 3 enter the contents."""
@@ -112,7 +113,7 @@ class Doc:
         self.html.append("")
         if isinstance(png, figures.Drawing):
             if self.painter is not None:
-                self.painter.submit(name, png)
+                self._jobs.append(self.painter.submit(name, png))
                 return
             png = png.png()
         self._embed(name, png)
@@ -127,11 +128,11 @@ class Doc:
                          "</figcaption></figure>")
 
     def finish(self) -> None:
-        """Collect the figures the painter drew (a no-op without one)."""
+        """Collect this doc's figures from the painter, which stays up (a no-op without one)."""
         if self.painter is not None:
-            for name, png in self.painter.finish().items():
+            for name, png in self.painter.collect(self._jobs).items():
                 self._embed(name, png)
-            self.painter = None
+            self.painter, self._jobs = None, []
             self.figures = {n: self.figures[n] for n in self._slots if n in self.figures}
 
     def pre(self, text: str, lang: str = "", summary: str | None = None) -> None:
@@ -748,14 +749,33 @@ def render(episodes: pd.DataFrame, manifest: Mapping[str, Any] | Sequence[Mappin
     ``constants``, ``order``: a lean frame's (:func:`read_folders`); the report is the one
     of the full frame.
     """
-    painter = workers if isinstance(workers, figures.Painter) else \
-        figures.Painter(figure_workers() if workers is None else workers)
+    own = not isinstance(workers, figures.Painter)
+    painter = figures.Painter(figure_workers() if workers is None else workers) if own \
+        else workers
+    try:
+        doc = _start(episodes, manifest, painter, band=band, end_window=end_window,
+                     alpha=alpha, seed=seed, warnings=warnings, constants=constants,
+                     order=order)
+        doc.finish()
+    finally:
+        if own:
+            painter.shutdown()
+    return doc
+
+
+def _start(episodes: pd.DataFrame, manifest: Mapping[str, Any] | Sequence[Mapping[str, Any]],
+           painter: figures.Painter, band: str = "ci",
+           end_window: int | Mapping[str, int] | None = None, alpha: float = 0.05,
+           seed: int = 0, warnings: Sequence[str] = (), constants: pd.DataFrame | None = None,
+           order: Sequence[str] = ()) -> Doc:
+    """The report's :class:`Doc` with its figures submitted to ``painter``, not yet collected."""
     doc = Doc(painter=painter)
     ctx = context(episodes, manifest, band, end_window, alpha, seed, constants, order)
     try:
         _sections(doc, ctx, warnings)
-    finally:
-        doc.finish()
+    except BaseException:
+        doc.finish()  # nothing of this report is left in the painter
+        raise
     return doc
 
 
@@ -789,8 +809,14 @@ def build_report(episodes: pd.DataFrame,
     ``options`` are those of :func:`render` (band, end_window, alpha, seed, warnings,
     workers, constants, order).
     """
+    return _write(render(episodes, manifest, **options), manifest, out)
+
+
+def _write(doc: Doc, manifest: Mapping[str, Any] | Sequence[Mapping[str, Any]],
+           out: str | Path) -> Path:
+    """Collect ``doc``'s figures and write its files to ``out`` (see :func:`build_report`)."""
     out = Path(out)
-    doc = render(episodes, manifest, **options)
+    doc.finish()
     for name, png in doc.figures.items():
         atomic_write(out / "figures" / name, png)
     atomic_write(out / "report.md", doc.markdown().encode())
@@ -901,7 +927,9 @@ def cli_report(args: argparse.Namespace) -> int:
 
     Several folders make one combined report (``--out`` required), or with ``--each`` one
     report per folder, ``<out>/<study>/`` (``out`` defaults to ``reports``), written by one
-    process: the package is imported once for all of them.
+    process: the package is imported once for all of them, one figure worker draws for
+    all of them, and each report's files are written after the next folder is loaded, so
+    the load runs while the worker finishes the figures of the report before.
     """
     folders = args.results_dir if isinstance(args.results_dir, list) else [args.results_dir]
     _system_allocator()
@@ -912,9 +940,35 @@ def cli_report(args: argparse.Namespace) -> int:
         if len(folders) > 1 and not args.out:
             raise UserError("a report of several results folders needs --out DIR")
         jobs = [(folders, Path(args.out) if args.out else None, Path("reports"))]
-    for group, out, root in jobs:
-        _one_report(args, group, out, root)
+    painter = figures.Painter(figure_workers())  # its worker starts up during the first load
+    pending: tuple[Doc, Any, Path, list[str]] | None = None
+    try:
+        for group, out, root in jobs:
+            try:
+                got = read_folders(group, getattr(args, "skip_bad", False), lean=True)
+            finally:
+                if pending is not None:  # the report before, written whatever this load does
+                    _written(*pending)
+                    pending = None
+            manifest = got.manifests if len(got.manifests) > 1 else got.manifests[0]
+            out = out or root / str(got.manifests[0].get("study", Path(group[0]).name))
+            doc = _start(got.frame, manifest, painter, band=getattr(args, "band", "ci"),
+                         warnings=got.warnings, constants=got.constants, order=got.order)
+            pending = (doc, manifest, out, got.warnings)
+            del got
+        if pending is not None:
+            _written(*pending)
+    finally:
+        painter.shutdown()
     return 0
+
+
+def _written(doc: Doc, manifest: Any, out: Path, warnings: Sequence[str]) -> None:
+    """Write one report of :func:`cli_report` and say so."""
+    _write(doc, manifest, out)
+    for warning in warnings:
+        print(f"tamerbench report: warning: {warning}", file=sys.stderr)
+    print(f"wrote {out / 'report.md'}, {out / 'report.html'} and {out / 'figures'}/")
 
 
 def _system_allocator() -> None:
@@ -930,22 +984,3 @@ def _system_allocator() -> None:
         import pyarrow as pa
 
         pa.set_memory_pool(pa.system_memory_pool())
-
-
-def _one_report(args: argparse.Namespace, folders: Sequence[str], out: Path | None,
-                root: Path) -> None:
-    """Load ``folders`` and write their report to ``out`` (else ``root/<study>``)."""
-    painter = figures.Painter(figure_workers())  # its worker starts up during the load
-    try:
-        got = read_folders(folders, getattr(args, "skip_bad", False), lean=True)
-    except BaseException:
-        painter.finish()
-        raise
-    manifests, warnings = got.manifests, got.warnings
-    out = out or root / str(manifests[0].get("study", Path(folders[0]).name))
-    build_report(got.frame, manifests if len(manifests) > 1 else manifests[0], out,
-                 band=getattr(args, "band", "ci"), warnings=warnings, workers=painter,
-                 constants=got.constants, order=got.order)
-    for warning in warnings:
-        print(f"tamerbench report: warning: {warning}", file=sys.stderr)
-    print(f"wrote {out / 'report.md'}, {out / 'report.html'} and {out / 'figures'}/")
