@@ -474,13 +474,14 @@ def prior_rows(scope: Scope, episodes: pd.DataFrame | None, alpha: float
     The pairs and windows are those of ``claims.prior_learning`` (paper Fig. 7); each run's
     window mean is compared, paired by replicate where the study's design allows.
     """
-    from tamerbench.report import claims
+    from tamerbench.report import claims, stats
 
     head = dict(study=scope.study, task=scope.task, source="", metric="window mean reward",
                 alternative="greater")
     if episodes is None:
         return [{**head, "missing": "the episode frame (Fig. 7 windows)"}]
-    ep = episodes[(episodes["study"] == scope.study) & (episodes["task"] == scope.task)]
+    ep = stats.rows(episodes, (episodes["study"] == scope.study)
+                    & (episodes["task"] == scope.task))
     pairs = claims.prior_learning(ep) if len(ep) else pd.DataFrame()
     if pairs.empty:
         return [{**head, "missing": f"simultaneous conditions trained from episode 1 and "

@@ -246,9 +246,10 @@ class Context:
         """The context restricted to one study and/or task."""
         ep, runs = self.episodes, self.runs
         if study is not None and "study" in runs:
-            ep, runs = ep[ep["study"] == study], runs[runs["study"] == study]
+            ep = stats.rows(ep, ep["study"] == study)
+            runs = stats.rows(runs, runs["study"] == study)
         if task is not None:
-            ep, runs = ep[ep["task"] == task], runs[runs["task"] == task]
+            ep, runs = stats.rows(ep, ep["task"] == task), stats.rows(runs, runs["task"] == task)
         prefix = f"{study}, " if study is not None and len(self.studies) > 1 else self.prefix
         return Context(ep, runs, self.manifests, self.band, self.alpha, self.rng, prefix)
 

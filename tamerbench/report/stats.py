@@ -72,6 +72,17 @@ def hhat_columns(frame: pd.DataFrame) -> list[str]:
     return [c for c in frame.columns if c.startswith("hhat_")]
 
 
+def rows(frame: pd.DataFrame, mask: pd.Series | np.ndarray) -> pd.DataFrame:
+    """``frame[mask]``, or ``frame`` itself when the mask keeps every row (no copy).
+
+    The report narrows its frames to one study or task many times; on a one-study,
+    one-task report every such mask keeps everything, and copying a million-row frame
+    for it costs more than the section that reads it.
+    """
+    mask = np.asarray(mask, dtype=bool)
+    return frame if mask.all() else frame[mask]
+
+
 def counted_episodes(episodes: pd.DataFrame) -> pd.DataFrame:
     """Rows of the episode frame that belong to the RL run.
 
