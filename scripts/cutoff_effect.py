@@ -15,15 +15,13 @@ from __future__ import annotations
 import argparse
 import sys
 
-import numpy as np
-from scipy import special
-
 END_EPISODES = 5
 
 
 def table(folder: str) -> str:
     """The Markdown table of ``folder``'s results (see the module docstring)."""
     from tamerbench.harness import results
+    from tamerbench.report.stats import mean_ci
 
     f = results.load(folder)
     keys = ["technique", "sarsa_cutoff", "replicate"]
@@ -42,9 +40,8 @@ def table(folder: str) -> str:
                 if c == ref:
                     row.append("—")
                     continue
-                d = (m[tech, c] - m[tech, ref]).to_numpy()
-                h = special.stdtrit(len(d) - 1, 0.975) * d.std(ddof=1) / np.sqrt(len(d))
-                row.append(f"{d.mean():+.1f} [{d.mean() - h:+.1f}, {d.mean() + h:+.1f}]")
+                d = mean_ci((m[tech, c] - m[tech, ref]).to_numpy())
+                row.append(f"{d.estimate:+.1f} [{d.low:+.1f}, {d.high:+.1f}]")
             lines.append("| " + " | ".join(row) + " |")
     return "\n".join(lines)
 

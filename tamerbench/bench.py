@@ -42,10 +42,6 @@ CONFIGS: dict[str, tuple[str, RunSpec]] = {
                              sarsa=SarsaParams(rbf_per_dim=4, rel_width=0.5))),
     "cp-sarsa-8^4": ("SARSA(λ), cart pole rl-library, Knox's 8⁴ RBFs",
                      RunSpec(task="cart_pole", episodes=60)),
-    "cp-sarsa-8^4-cutoff-1e-3": ("SARSA(λ), cart pole rl-library, Knox's 8⁴ RBFs, kernels below "
-                                 "1e-3 dropped (sarsa.cutoff; the default is 1e-6)",
-                                 RunSpec(task="cart_pole", episodes=60,
-                                         sarsa=SarsaParams(cutoff=1e-3))),
     "mc-seq-ab-40x40": ("sequential action biasing, frozen linear Ĥ on 40×40 RBFs",
                         RunSpec(task="mountain_car", episodes=100, technique="action_biasing",
                                 beta=10.0, hhat=HhatParams(kind="linear"))),
@@ -65,14 +61,19 @@ CONFIGS: dict[str, tuple[str, RunSpec]] = {
                                   mode="simultaneous", cs=200.0, train_episodes=12,
                                   hhat=HhatParams(kind="knn"),
                                   trainer=TrainerParams("typical"))),
-    "cp-seq-ab-knn-8^4-cutoff-1e-3": ("cp-seq-ab-knn-8^4 with kernels below 1e-3 dropped "
-                                      "(sarsa.cutoff)",
-                                      RunSpec(task="cart_pole", episodes=60,
-                                              technique="action_biasing", beta=10.0,
-                                              train_episodes=10, hhat=HhatParams(kind="knn"),
-                                              trainer=TrainerParams("typical"),
-                                              sarsa=SarsaParams(cutoff=1e-3))),
 }
+
+
+def _with_cutoff(base: str, cutoff: float) -> tuple[str, RunSpec]:
+    """Row ``base`` with kernels below ``cutoff`` dropped (``sarsa.cutoff``, docs/engine.md)."""
+    label, spec = CONFIGS[base]
+    return (f"{label}; kernels below {cutoff:g} dropped (sarsa.cutoff; the default is 1e-6)",
+            replace(spec, sarsa=replace(spec.sarsa, cutoff=cutoff)))
+
+
+#: The fast, inexact option on Knox's cart-pole grid, beside the exact rows it changes.
+CONFIGS["cp-sarsa-8^4-cutoff-1e-3"] = _with_cutoff("cp-sarsa-8^4", 1e-3)
+CONFIGS["cp-seq-ab-knn-8^4-cutoff-1e-3"] = _with_cutoff("cp-seq-ab-knn-8^4", 1e-3)
 
 #: The configuration that is also timed on the pure-Python path (kept short).
 PURE_PYTHON = "mc-sarsa-8x8"

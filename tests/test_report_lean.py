@@ -6,39 +6,27 @@ serial backend) and compares the lean path with the full frame it stands in for.
 
 from __future__ import annotations
 
-import re
 from pathlib import Path
 
 import pandas as pd
 import pytest
+from test_report import _run_reduced
 
 from tamerbench.harness import results
 from tamerbench.report import render
 
-STUDIES = Path(__file__).resolve().parents[1] / "studies"
 REDUCED = {r"^runs = \d+": "runs = 2", r"^episodes = \d+": "episodes = 6",
            r"^train_episodes = \d+": "train_episodes = 2"}
-
-
-def _run_reduced(root: Path, name: str) -> Path:
-    from tamerbench.harness.execute import run_study
-    from tamerbench.harness.study import load_study
-
-    text = (STUDIES / f"{name}.toml").read_text()
-    for pattern, repl in REDUCED.items():
-        text = re.sub(pattern, repl, text, flags=re.M)
-    path = root / f"{name}.toml"
-    path.write_text(text)
-    return run_study(load_study(path), root / "results", backend="serial", progress=False)
 
 
 @pytest.fixture(scope="module")
 def folders(tmp_path_factory) -> list[Path]:
     """quickstart (mountain car, typical) and robustness-mistake-cp-seq (cart pole, expert-cp,
-    mistake swept): many
-    columns constant in each, some with other values in the other, one swept in one only."""
+    mistake swept): many columns constant in each, some with other values in the other, one
+    swept in one only."""
     root = tmp_path_factory.mktemp("lean")
-    return [_run_reduced(root, "quickstart"), _run_reduced(root, "robustness-mistake-cp-seq")]
+    return [_run_reduced(root, "quickstart", REDUCED),
+            _run_reduced(root, "robustness-mistake-cp-seq", REDUCED)]
 
 
 def _filled(frame: pd.DataFrame, constants: pd.DataFrame, order: tuple[str, ...]

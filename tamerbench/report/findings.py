@@ -480,8 +480,8 @@ def prior_rows(scope: Scope, episodes: pd.DataFrame | None, alpha: float
                 alternative="greater")
     if episodes is None:
         return [{**head, "missing": "the episode frame (Fig. 7 windows)"}]
-    ep = stats.rows(episodes, (episodes["study"] == scope.study)
-                    & (episodes["task"] == scope.task))
+    ep = stats.select_rows(episodes, (episodes["study"] == scope.study)
+                           & (episodes["task"] == scope.task))
     pairs = claims.prior_learning(ep) if len(ep) else pd.DataFrame()
     if pairs.empty:
         return [{**head, "missing": f"simultaneous conditions trained from episode 1 and "

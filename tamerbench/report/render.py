@@ -246,10 +246,11 @@ class Context:
         """The context restricted to one study and/or task."""
         ep, runs = self.episodes, self.runs
         if study is not None and "study" in runs:
-            ep = stats.rows(ep, ep["study"] == study)
-            runs = stats.rows(runs, runs["study"] == study)
+            ep = stats.select_rows(ep, ep["study"] == study)
+            runs = stats.select_rows(runs, runs["study"] == study)
         if task is not None:
-            ep, runs = stats.rows(ep, ep["task"] == task), stats.rows(runs, runs["task"] == task)
+            ep = stats.select_rows(ep, ep["task"] == task)
+            runs = stats.select_rows(runs, runs["task"] == task)
         prefix = f"{study}, " if study is not None and len(self.studies) > 1 else self.prefix
         return Context(ep, runs, self.manifests, self.band, self.alpha, self.rng, prefix)
 

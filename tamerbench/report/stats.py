@@ -72,7 +72,7 @@ def hhat_columns(frame: pd.DataFrame) -> list[str]:
     return [c for c in frame.columns if c.startswith("hhat_")]
 
 
-def rows(frame: pd.DataFrame, mask: pd.Series | np.ndarray) -> pd.DataFrame:
+def select_rows(frame: pd.DataFrame, mask: pd.Series | np.ndarray) -> pd.DataFrame:
     """``frame[mask]``, or ``frame`` itself when the mask keeps every row (no copy).
 
     The report narrows its frames to one study or task many times; on a one-study,
@@ -136,7 +136,7 @@ def per_run_metrics(episodes: pd.DataFrame,
     order; the run frame is then the one the full frame gives.
     """
     constants = constants if constants is not None else pd.DataFrame()
-    names = list(order) or list(episodes.columns)
+    full = pd.DataFrame(columns=list(order)) if len(order) else episodes  # its columns only
     # Rows in (run_id, episode) order, found without sorting the whole (wide) frame: only
     # the runs' first rows and the rewards are taken.
     rows = np.arange(len(episodes))
@@ -147,8 +147,7 @@ def per_run_metrics(episodes: pd.DataFrame,
     codes, _ = pd.factorize(episodes["run_id"].to_numpy()[rows], sort=True)
     rows = rows[np.lexsort((episodes["episode"].to_numpy()[rows], codes))]
     codes = np.sort(codes)
-    want = (*RUN_COLUMNS, *(c for c in names if c.startswith("trainer_")),
-            *(c for c in names if c.startswith("hhat_")), *columns)
+    want = (*RUN_COLUMNS, *trainer_columns(full), *hhat_columns(full), *columns)
     have = {*episodes.columns, *constants.columns}
     desc = list(dict.fromkeys(c for c in want if c in have))
     starts = np.flatnonzero(np.r_[True, codes[1:] != codes[:-1]]) if len(rows) else \
