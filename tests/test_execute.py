@@ -14,6 +14,7 @@ import time
 from collections.abc import Iterator
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import pyarrow.parquet
 import pytest
@@ -249,6 +250,29 @@ def test_cli_run_with_the_real_engine(tmp_path, capsys):
     frame = results.load(tmp_path / "out" / "tiny")
     assert len(frame) == 8 * 20 and frame["episode"].max() == 20
     assert (frame["steps"] > 0).all()
+
+
+def test_the_serial_driver_leaves_the_engine_to_its_child(tmp_path):
+    """A serial run of the real engine: the driver never imports numba (its child does,
+    at start-up, while the driver opens the folder), and the rows are those of a run in
+    this process."""
+    path, out = study_file(tmp_path, runs=1), tmp_path / "out"
+    code = ("import sys; from tamerbench.harness.execute import run_study; "
+            "from tamerbench.harness.study import load_study; "
+            f"run_study(load_study({str(path)!r}), {str(out)!r}, backend='serial', "
+            "progress=False); print(sorted(m for m in sys.modules if m.split('.')[0] == "
+            "'numba' or m == 'tamerbench.engine.loop'))")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=600)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "[]"
+    from tamerbench.engine.loop import run
+
+    study = load_study(path)
+    frame = results.load(out / "tiny").sort_values(["run_id", "episode"], ignore_index=True)
+    for spec in study.specs:
+        rows = frame[frame["run_id"] == spec.run_id]
+        np.testing.assert_array_equal(rows["reward"].to_numpy(), run(spec)["reward"])
 
 
 # --- damaged files, the lock -------------------------------------------------------------------

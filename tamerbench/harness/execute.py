@@ -80,11 +80,27 @@ class RunError(Exception):
 
 # --- work in a worker (or in the serial child) -------------------------------------------------
 
-def default_run_fn() -> RunFn:
-    """:func:`tamerbench.engine.loop.run`, imported when first needed."""
-    from tamerbench.engine.loop import run
+class EngineRun:
+    """:func:`tamerbench.engine.loop.run`, imported at the first call or by :meth:`load`.
 
-    return run
+    Picklable by reference without importing the engine, so a driver hands it to the
+    serial child without importing numba itself.
+    """
+
+    def __call__(self, spec: RunSpec) -> dict[str, np.ndarray]:
+        """The run of ``spec`` (:func:`tamerbench.engine.loop.run`)."""
+        from tamerbench.engine.loop import run
+
+        return run(spec)
+
+    def load(self) -> None:
+        """Import the engine now."""
+        import tamerbench.engine.loop  # noqa: F401
+
+
+def default_run_fn() -> RunFn:
+    """The engine's run function (:class:`EngineRun`)."""
+    return EngineRun()
 
 
 def run_batch(specs: Sequence[RunSpec], run_fn: RunFn | None = None,
@@ -174,7 +190,12 @@ def _die_with_parent() -> None:
 
 
 def _child_main(read_fd: int, write_fd: int) -> None:
-    """The serial child: receive the run function, then run each ``(run_id, spec)``."""
+    """The serial child: receive the run function, then run each ``(run_id, spec)``.
+
+    The engine's run function (:class:`EngineRun`) imports the engine here at once: the
+    driver sends it as soon as the child starts, so the import runs while the driver
+    opens the results folder.
+    """
     from multiprocessing.connection import Connection
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the driver handles Ctrl-C
@@ -182,6 +203,8 @@ def _child_main(read_fd: int, write_fd: int) -> None:
     inbox, outbox = Connection(read_fd, writable=False), Connection(write_fd, readable=False)
     try:
         run_fn = inbox.recv()
+        if isinstance(run_fn, EngineRun):
+            run_fn.load()
         while (item := inbox.recv()) is not None:
             run_id, spec = item
             outbox.send(run_batch([spec], run_fn, [run_id])[0])
@@ -201,6 +224,11 @@ class _Child:
         self.proc: subprocess.Popen | None = None
         self.inbox: Any = None
         self.outbox: Any = None
+
+    def start(self) -> None:
+        """Start the child now (else at the first :meth:`send`), so it loads while we prepare."""
+        if self.proc is None:
+            self._start()
 
     def _start(self) -> None:
         from multiprocessing.connection import Connection
@@ -252,14 +280,15 @@ class _Child:
 
 
 def _run_serial(items: list[Item], sink: _Sink, run_fn: RunFn | None,
-                ahead: int = SERIAL_AHEAD) -> None:
+                ahead: int = SERIAL_AHEAD, child: _Child | None = None) -> None:
     """Run every spec in a child process, handing each result to the sink as it comes.
 
     Up to ``ahead`` specs are queued at the child, so it never waits for the driver. The
     child answers in order; if it dies, the run it was on fails and the rest are re-sent to
-    a new child.
+    a new child. ``child``: one already started (with ``run_fn``), else a new one; closed
+    at the end either way.
     """
-    child, queue, sent = _Child(run_fn), deque(items), deque()
+    child, queue, sent = child or _Child(run_fn), deque(items), deque()
     try:
         while queue or sent:
             while queue and len(sent) < ahead:
@@ -757,6 +786,24 @@ def run_study(study: Study, out_root: str | Path = "results", backend: str = "ra
     address = (address or os.environ.get("RAY_ADDRESS") or None) if backend == "ray" else None
     if address:
         check_head(address)
+    if backend == "serial" and run_fn is None:
+        run_fn = default_run_fn()  # resolved here, sent to the child by reference
+    child = _Child(run_fn) if backend == "serial" else None
+    try:
+        if child is not None:
+            child.start()  # the child imports the engine while the folder is opened
+        root = _run_study(study, out_root, backend, workers, address, resume, extend, run_fn,
+                          progress, child)
+    finally:
+        if child is not None:
+            child.close()
+    return root
+
+
+def _run_study(study: Study, out_root: str | Path, backend: str, workers: int | None,
+               address: str | None, resume: bool, extend: bool, run_fn: RunFn | None,
+               progress: bool, child: _Child | None) -> Path:
+    """:func:`run_study` after its options are checked (``child``: the serial backend's)."""
     store = results.open_store(study, out_root, resume=resume, extend=extend)
     store.acquire()
     try:
@@ -764,11 +811,10 @@ def run_study(study: Study, out_root: str | Path = "results", backend: str = "ra
         if not pending:
             _nothing_to_do(store, noted, progress)
             return store.root
-        if backend == "serial" and run_fn is None:
-            run_fn = default_run_fn()  # resolved here, sent to the child by reference
         info: dict[str, Any] = {}
         session = ray_session(workers, address, info) if backend == "ray" else \
             contextlib.nullcontext(1)
+        warm = _Warm([s for _, s in pending]) if backend == "ray" and run_fn is None else None
         with session as slots:
             try:
                 store.begin(backend=backend, workers=workers, address=address,
@@ -776,12 +822,45 @@ def run_study(study: Study, out_root: str | Path = "results", backend: str = "ra
             except OSError as exc:
                 raise RunError(f"cannot write results: {results.io_reason(exc)}") from None
             sink = _Sink(store, pending, Progress(len(pending), enabled=progress))
-            _execute(pending, sink, backend, run_fn, slots, workers is not None and bool(address))
+            _execute(pending, sink, backend, run_fn, slots, workers is not None and bool(address),
+                     child, warm)
     finally:
         store.release()
     if sink.failures:
         raise StudyFailed(sink.failures, len(study.specs))
     return store.root
+
+
+class _Warm:
+    """``tamerbench.engine.loop.warm_cache(specs)`` in a thread, started at once.
+
+    The driver compiles (or loads) the engine while Ray starts: numba's compile and
+    ``ray.init``'s waiting on its processes overlap. A daemon thread, so Ctrl-C during a
+    cold compile does not wait for it.
+    """
+
+    def __init__(self, specs: Sequence[RunSpec]) -> None:
+        import threading
+
+        self._error: BaseException | None = None
+        self._thread = threading.Thread(target=self._warm, args=(specs,), daemon=True,
+                                        name="tamerbench-warm-cache")
+        self._thread.start()
+
+    def _warm(self, specs: Sequence[RunSpec]) -> None:
+        try:
+            from tamerbench.engine.loop import warm_cache
+
+            warm_cache(specs)
+        except BaseException as exc:  # re-raised in the driver's thread by wait()
+            self._error = exc
+
+    def wait(self) -> None:
+        """Return once the cache is warm; raise what the warm-up raised."""
+        while self._thread.is_alive():
+            self._thread.join(0.2)  # short joins: Ctrl-C reaches the driver meanwhile
+        if self._error is not None:
+            raise self._error
 
 
 def _nothing_to_do(store: results.Store, noted: dict[str, Any], progress: bool) -> None:
@@ -802,17 +881,20 @@ def _nothing_to_do(store: results.Store, noted: dict[str, Any], progress: bool) 
 
 
 def _execute(pending: list[Item], sink: _Sink, backend: str, run_fn: RunFn | None,
-             slots: int, strict: bool) -> None:
-    """Run ``pending`` and record the session's end in the manifest, however it ends."""
+             slots: int, strict: bool, child: _Child | None = None,
+             warm: _Warm | None = None) -> None:
+    """Run ``pending`` and record the session's end in the manifest, however it ends.
+
+    ``warm``: the engine's cache, warmed while Ray started (compiled once here, so the
+    workers load numba's cache); waited for before the first run is dispatched.
+    """
     status, error = "interrupted", None
     try:
         if backend == "serial":
-            _run_serial(pending, sink, run_fn)
+            _run_serial(pending, sink, run_fn, child=child)
         else:
-            if run_fn is None:  # compile once here; the workers then load numba's cache
-                from tamerbench.engine.loop import warm_cache
-
-                warm_cache(s for _, s in pending)
+            if warm is not None:
+                warm.wait()
             groups = _groups(_costs(s for _, s in pending), slots, TASK_SECONDS)
             _run_ray([[pending[i] for i in g] for g in groups], sink, run_fn,
                      slots if strict else 2 * slots)

@@ -28,7 +28,6 @@ import os
 from collections.abc import Callable
 
 import numpy as np
-from scipy.ndimage import gaussian_filter
 
 from tamerbench.oracles import ORACLE_DIR, Oracle, load_oracle
 
@@ -44,6 +43,8 @@ def smooth_field(shape: np.ndarray, n_actions: int, smooth: float,
     dims = tuple(int(n) for n in shape)
     white = rng.standard_normal((*dims, n_actions))
     if smooth > 0.0:
+        from scipy.ndimage import gaussian_filter  # imported here: 0.4 s, noisy trainers only
+
         sigma = [smooth * (n - 1) for n in dims] + [0.0]
         white = gaussian_filter(white, sigma, mode="nearest")
     field = white.reshape(-1, n_actions)
