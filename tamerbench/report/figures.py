@@ -476,8 +476,26 @@ def _draw(drawing: Drawing) -> bytes:
 
 
 def _warm_up() -> None:
-    """Import matplotlib and load its font (a worker does this while the caller loads)."""
+    """Import matplotlib and load its font (a worker does this while the caller loads).
+
+    Then everything imported so far is left out of the cyclic garbage collector's passes
+    (``gc.freeze``, see :func:`freeze_imports`).
+    """
     to_png(_figure(1.0, 1.0, layout=None))
+    freeze_imports()
+
+
+def freeze_imports() -> None:
+    """Leave the objects that exist now out of the cyclic collector's passes (``gc.freeze``).
+
+    For a report's processes: the modules, classes and functions their imports made live
+    until the process ends, and each full collection walked them all again (measured on
+    ``paper-seq-mc``: about 0.2 s of the 0.8 s the learning-curves figure takes to draw,
+    docs/report.md, Speed). Objects made later are collected as before.
+    """
+    import gc
+
+    gc.freeze()
 
 
 class Painter:

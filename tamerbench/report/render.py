@@ -66,6 +66,7 @@ class Doc:
     _ids: dict[str, int] = field(default_factory=dict)
     _slots: dict[str, tuple[int, str]] = field(default_factory=dict)
     _jobs: list[figures.Job] = field(default_factory=list)
+    _early: dict[str, figures.Job] = field(default_factory=dict)
 
     def heading(self, level: int, text: str) -> str:
         """Add a heading of ``level`` (1 = title); levels 2 and 3 enter the contents."""
@@ -111,12 +112,24 @@ class Doc:
         self.md.append(f"[![{caption}](figures/{name})](figures/{name})\n")
         self._slots[name] = (len(self.html), caption)
         self.html.append("")
+        if name in self._early:
+            self._jobs.append(self._early.pop(name))
+            return
         if isinstance(png, figures.Drawing):
             if self.painter is not None:
                 self._jobs.append(self.painter.submit(name, png))
                 return
             png = png.png()
         self._embed(name, png)
+
+    def draw_early(self, name: str, drawing: figures.Drawing) -> None:
+        """Hand ``drawing`` to the painter now, for the :meth:`figure` ``name`` added later.
+
+        The page is the same; the figure's worker starts on it sooner (a no-op without a
+        painter).
+        """
+        if self.painter is not None and name not in self._early:
+            self._early[name] = self.painter.submit(name, drawing)
 
     def _embed(self, name: str, png: bytes) -> None:
         at, caption = self._slots[name]
@@ -130,7 +143,10 @@ class Doc:
     def finish(self) -> None:
         """Collect this doc's figures from the painter, which stays up (a no-op without one)."""
         if self.painter is not None:
-            for name, png in self.painter.collect(self._jobs).items():
+            for name, png in self.painter.collect(self._jobs + list(self._early.values())
+                                                  ).items():
+                if name not in self._slots:  # drawn early but never added
+                    continue
                 self._embed(name, png)
             self.painter, self._jobs = None, []
             self.figures = {n: self.figures[n] for n in self._slots if n in self.figures}
@@ -370,7 +386,23 @@ def _bounds(runs: pd.DataFrame, task: str) -> tuple[float, float] | None:
     return stats.return_range(task, float(runs["max_steps"].max()))
 
 
-def _curves(doc: Doc, ctx: Context, task: str) -> None:
+Planned = list[tuple[str, figures.Drawing, str]]
+"""Figures of a section, computed before the section is added: (name, drawing, caption)."""
+
+
+def _add_figures(doc: Doc, planned: Planned) -> None:
+    for name, drawing, caption in planned:
+        doc.figure(name, drawing, caption)
+
+
+def _figure_plan(ctx: Context, task: str) -> dict[str, Planned]:
+    """The learning-curve and per-run score figures of one study's task, by section."""
+    return {"curves": _curves(ctx, task), "scores": _scores(ctx, task)}
+
+
+def _curves(ctx: Context, task: str) -> Planned:
+    """The learning-curve figures of one study's task (one per mode)."""
+    out: Planned = []
     conds = claims.conditions(ctx.runs)
     summary = stats.curve_summary(ctx.episodes, ctx.band)
     bounds = _bounds(ctx.runs, task)
@@ -401,13 +433,14 @@ def _curves(doc: Doc, ctx: Context, task: str) -> None:
         zoomed = (f"; right of each panel the first {curves.zoom} episodes, left the whole run "
                   f"scaled to the episodes after {curves.zoom}") if curves.zoom else ""
         shaded = "; shaded: training window" if windows else ""
-        doc.figure(_slug("curves", ctx.prefix.rstrip(", "), task, suffix) + ".png",
-                   figures.Drawing(figures.learning_curves, (curves, title)),
-                   f"{title}, mean reward per episode over runs, band {BAND_LABELS[ctx.band]}"
-                   f"{cut}{zoomed}{shaded}")
+        out.append((_slug("curves", ctx.prefix.rstrip(", "), task, suffix) + ".png",
+                    figures.Drawing(figures.learning_curves, (curves, title)),
+                    f"{title}, mean reward per episode over runs, band {BAND_LABELS[ctx.band]}"
+                    f"{cut}{zoomed}{shaded}"))
+    return out
 
 
-def _scores(doc: Doc, ctx: Context, task: str) -> None:
+def _scores(ctx: Context, task: str) -> Planned:
     """Per-run score figure: every condition's mean, 95% CI and runs, per metric."""
     conds = claims.conditions(ctx.runs)
     summ = stats.summarize(ctx.runs, by=["condition"])
@@ -418,10 +451,10 @@ def _scores(doc: Doc, ctx: Context, task: str) -> None:
               for m in stats.METRICS}
     title = f"{ctx.prefix}{task}: per-run scores"
     cut = " (intervals cut to the possible return range)" if bounds else ""
-    doc.figure(_slug("scores", ctx.prefix.rstrip(", "), task) + ".png",
-               figures.Drawing(figures.scores, (summ, values, conds[["condition", "technique"]],
-                                                title)),
-               f"{title}: mean and 95% CI per condition{cut}, each dot one run")
+    return [(_slug("scores", ctx.prefix.rstrip(", "), task) + ".png",
+             figures.Drawing(figures.scores, (summ, values, conds[["condition", "technique"]],
+                                              title)),
+             f"{title}: mean and 95% CI per condition{cut}, each dot one run")]
 
 
 def _varying(conds: pd.DataFrame) -> list[str]:
@@ -656,13 +689,14 @@ def _diagnostics(doc: Doc, ctx: Context) -> None:
     doc.table(table.astype(str).replace({"nan": "n/a"}), "trainer diagnostics")
 
 
-def _task_sections(doc: Doc, ctx: Context) -> None:
-    """Every section of one study's task."""
+def _task_sections(doc: Doc, ctx: Context, plan: Mapping[str, Planned] | None = None) -> None:
+    """Every section of one study's task (``plan``: its :func:`_figure_plan`, if made)."""
     task = str(ctx.runs["task"].iloc[0])
+    plan = plan or _figure_plan(ctx, task)
     doc.heading(2, f"{ctx.prefix}Task: {task}" if not ctx.prefix else f"{ctx.prefix}{task}")
     _power(doc, ctx)
-    _curves(doc, ctx, task)
-    _scores(doc, ctx, task)
+    _add_figures(doc, plan["curves"])
+    _add_figures(doc, plan["scores"])
     _condition_table(doc, ctx)
     _comparisons(doc, ctx)
     _full_success(doc, ctx)
@@ -787,13 +821,21 @@ def _sections(doc: Doc, ctx: Context, warnings: Sequence[str]) -> None:
         doc.heading(2, "Warnings: read these first")
         doc.bullets([f"WARNING: {w}" for w in warnings])
     _methods(doc, ctx)
+    def part(study: str, task: str) -> Context:
+        return ctx.subset(study).subset(task=task) if len(ctx.studies) == 1 \
+            else ctx.subset(study, task)
+
+    parts = [(study, task) for study in ctx.studies
+             for task in sorted(ctx.subset(study).runs["task"].unique())]
+    plans = []  # each part's first figures, handed to the painter before anything else
+    for study, task in parts:
+        plans.append(_figure_plan(part(study, task), str(task)))
+        for name, drawing, _ in (*plans[-1]["curves"], *plans[-1]["scores"]):
+            doc.draw_early(name, drawing)
     # Sections over every study go here, one call each.
     findings.add_findings(doc, ctx.runs, ctx.episodes, ctx.alpha)
-    for study in ctx.studies:
-        sub = ctx.subset(study)
-        for task in sorted(sub.runs["task"].unique()):
-            _task_sections(doc, sub.subset(task=task) if len(ctx.studies) == 1
-                           else ctx.subset(study, task))
+    for (study, task), plan in zip(parts, plans, strict=True):
+        _task_sections(doc, part(study, task), plan)
     pairs = families.add_technique_comparisons(doc, ctx.runs, ctx.alpha)
     families.add_exploratory(doc, ctx.runs, ctx.alpha, pairs)
     intervals.add_intervals(doc, ctx.runs, ctx.rng)
@@ -935,6 +977,7 @@ def cli_report(args: argparse.Namespace) -> int:
     """
     folders = args.results_dir if isinstance(args.results_dir, list) else [args.results_dir]
     _system_allocator()
+    figures.freeze_imports()  # the worker forked below inherits the frozen set
     if getattr(args, "each", False):
         root = Path(args.out) if args.out else Path("reports")
         jobs = [([f], None, root) for f in folders]
