@@ -154,3 +154,25 @@ def test_one_painter_serves_several_docs_whose_figure_names_collide(workers) -> 
     assert first.figures["f.png"] == figures.Drawing(_square, (1.0,)).png()
     assert second.figures["f.png"] == figures.Drawing(_square, (2.0,)).png()
     assert first.figures["f.png"] != second.figures["f.png"]
+
+
+@pytest.mark.parametrize("workers", [0, 1])
+def test_a_figure_drawn_early_keeps_its_place_and_one_never_added_is_dropped(workers) -> None:
+    from tamerbench.report import figures
+
+    painter = figures.Painter(workers)
+    try:
+        doc = render.Doc(painter=painter)
+        doc.draw_early("late.png", figures.Drawing(_square, (2.0,)))
+        doc.draw_early("unused.png", figures.Drawing(_square, (3.0,)))
+        doc.figure("first.png", figures.Drawing(_square, (1.0,)), "first")
+        doc.para("between")
+        doc.figure("late.png", figures.Drawing(_square, (9.0,)), "late")  # the early drawing
+        doc.finish()
+    finally:
+        painter.shutdown()
+    assert list(doc.figures) == ["first.png", "late.png"]
+    assert doc.figures["late.png"] == figures.Drawing(_square, (2.0,)).png()
+    page = doc.html_page("t")
+    assert page.index('alt="first"') < page.index("between") < page.index('alt="late"')
+    assert "unused.png" not in page and "unused.png" not in doc.markdown()
