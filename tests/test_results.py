@@ -437,3 +437,19 @@ def test_a_damaged_params_table_is_refused_then_rewritten_from_the_study(study, 
     again.release()
     pd.testing.assert_frame_equal(results.load(store.root), expected_frame(study),
                                   check_dtype=False)
+
+
+def test_take_rows_by_stretches_equals_a_take():
+    """Rows in a few consecutive stretches (runs stored together) are sliced, others taken;
+    either way the table is exactly ``table.take(rows)``."""
+    rng = np.random.default_rng(3)
+    n = 400
+    table = pa.table({"a": np.arange(n), "b": rng.normal(size=n),
+                      "s": pa.array([f"r{i % 7}" for i in range(n)]),
+                      "t": pa.array([i % 3 == 0 for i in range(n)])})
+    table = pa.concat_tables([table.slice(0, 150), table.slice(150)])  # two chunks, as files
+    blocks = np.split(np.arange(n), [40, 90, 200, 260, 333])
+    stretched = np.concatenate([blocks[i] for i in rng.permutation(len(blocks))])
+    for rows in (stretched, rng.permutation(n), np.arange(n), np.arange(0)):
+        got = results._take_rows(table, rows)
+        assert got.equals(table.take(pa.array(rows, type=pa.int64()))), rows[:10]

@@ -925,7 +925,7 @@ def _assemble(found: Inspection, lean: bool = False
     run = np.asarray(index.to_numpy(zero_copy_only=False), dtype=np.int64)
     rows = np.lexsort((episodes.column("episode").to_numpy(), run))
     run = run[rows]
-    eps = episodes.drop_columns(["run_id"]).take(pa.array(rows)).to_pandas()
+    eps = _take_rows(episodes.drop_columns(["run_id"]), rows).to_pandas()
     # Columns are taken as arrays of their own dtype (one take each): converting string
     # columns to numpy objects and back costs more than the rest of the load. Rows are
     # sorted by run, so a parameter column is its values repeated by the runs' episode
@@ -960,6 +960,22 @@ def _assemble(found: Inspection, lean: bool = False
     columns |= {c: spread(c) for c in rest if c not in constant}
     return (pd.DataFrame(columns, copy=False),
             params[constant].iloc[:1].reset_index(drop=True), names)
+
+
+def _take_rows(table: pa.Table, rows: np.ndarray) -> pa.Table:
+    """``table.take(rows)``, as slices where ``rows`` runs through consecutive rows.
+
+    A run's episodes are stored together and in order, so the rows sorted by run are a few
+    thousand stretches of the files: slicing them is zero-copy, where a take gathers every
+    value of every column (on ``paper-seq-mc`` 0.06-0.09 s against 0.13-0.78 s). The
+    table is the same; a permutation of many short stretches is taken as before.
+    """
+    breaks = np.flatnonzero(np.diff(rows) != 1) + 1
+    if not len(rows) or len(breaks) > len(rows) // 16:
+        return table.take(pa.array(rows))
+    starts, ends = np.r_[0, breaks], np.r_[breaks, len(rows)]
+    return pa.concat_tables([table.slice(int(rows[a]), int(b - a))
+                             for a, b in zip(starts, ends, strict=True)])
 
 
 def _episode_table(units: list[Unit], param_names: set[str]) -> pa.Table:
