@@ -8,7 +8,7 @@ BASELINES: ``sarsa`` (SARSA-only) and ``tamer`` (TAMER-only).
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from typing import Any
 
 import numpy as np
@@ -39,11 +39,14 @@ def matched_baselines(conds: pd.DataFrame, row: pd.Series, technique: str) -> li
     trainer, ``trainer_*`` and ``hhat_*`` parameters are preferred (the TAMER-only policy
     of the same Ĥ, as in the paper); if none has them, all candidates are used.
     """
-    return _Matcher(conds).baselines(row, technique)
+    return Matcher(conds).baselines(row, technique)
 
 
-class _Matcher:
-    """:func:`matched_baselines` over one conditions frame, read once into plain records."""
+class Matcher:
+    """:func:`matched_baselines` over one conditions frame, read once into plain records.
+
+    Make one per conditions frame and ask it for every row's baselines (:meth:`baselines`).
+    """
 
     def __init__(self, conds: pd.DataFrame) -> None:
         self.keys = [c for c in ("trainer", *stats.trainer_columns(conds),
@@ -56,6 +59,7 @@ class _Matcher:
             self.by.setdefault(key, []).append(rec)
 
     def baselines(self, row: Any, technique: str) -> list[str]:
+        """The conditions of ``technique`` that ``row`` is compared with (see above)."""
         cand = [c for c in self.by.get((row["task"], technique,
                                         row["variant"] if self.variant else None), [])
                 if c["condition"] != row["condition"]]
@@ -81,7 +85,7 @@ def _matching_columns(conds: pd.DataFrame) -> pd.DataFrame:
 
 def _pairs(conds: pd.DataFrame) -> Iterator[tuple[dict[str, Any], str]]:
     """(condition record, baseline condition) for every comparison; baselines are not mirrored."""
-    match = _Matcher(conds)
+    match = Matcher(conds)
     for row in match.records:
         for i, base in enumerate(BASELINES):
             if row["technique"] in BASELINES[: i + 1]:
@@ -92,8 +96,9 @@ def _pairs(conds: pd.DataFrame) -> Iterator[tuple[dict[str, Any], str]]:
 
 def _values(runs: pd.DataFrame) -> dict[tuple[str, str, str], np.ndarray]:
     """(task, condition, metric) -> the runs' values, for every condition of the run frame."""
+    narrow = runs[["task", "condition", *stats.METRICS]]  # groups of the wide frame are slow
     return {(task, cond, metric): grp[metric].to_numpy(dtype=float)
-            for (task, cond), grp in runs.groupby(["task", "condition"], sort=False)
+            for (task, cond), grp in narrow.groupby(["task", "condition"], sort=False)
             for metric in stats.METRICS}
 
 
@@ -163,8 +168,9 @@ def _replicates(runs: pd.DataFrame) -> dict[tuple[str, str], np.ndarray] | None:
     """(task, condition) -> the runs' replicate indices, in the order of :func:`_values`."""
     if "replicate" not in runs:
         return None
+    narrow = runs[["task", "condition", "replicate"]]
     return {(task, cond): grp["replicate"].to_numpy(dtype=int)
-            for (task, cond), grp in runs.groupby(["task", "condition"], sort=False)}
+            for (task, cond), grp in narrow.groupby(["task", "condition"], sort=False)}
 
 
 def full_success(runs: pd.DataFrame, alpha: float = 0.05) -> pd.DataFrame:
@@ -177,7 +183,7 @@ def full_success(runs: pd.DataFrame, alpha: float = 0.05) -> pd.DataFrame:
     Welch (:func:`tamerbench.report.contrast.compare`); ``tests`` names the tests used.
     Empty when a task lacks either baseline.
     """
-    match, values, reps = _Matcher(conditions(runs)), _values(runs), _replicates(runs)
+    match, values, reps = Matcher(conditions(runs)), _values(runs), _replicates(runs)
     rows = []
     for row in match.records:
         if row["technique"] in BASELINES:
@@ -224,17 +230,21 @@ def power_notes(runs: pd.DataFrame, alpha: float = 0.05, power: float = 0.8,
 
 def sweep_axes(runs: pd.DataFrame) -> list[str]:
     """Combination parameters (``beta``, ``cs``) that vary across conditions of one technique."""
-    return [ax for ax in SWEEP_AXES if ax in runs and _varies(runs, ax)]
+    return _varying(runs, [ax for ax in SWEEP_AXES if ax in runs])
 
 
 def robustness_axes(runs: pd.DataFrame) -> list[str]:
     """Numeric ``trainer_*`` parameters that vary across conditions of one technique."""
     cols = [c for c in stats.trainer_columns(runs) if pd.api.types.is_numeric_dtype(runs[c])]
-    return [c for c in cols if _varies(runs, c)]
+    return _varying(runs, cols)
 
 
-def _varies(runs: pd.DataFrame, col: str) -> bool:
-    return bool((runs.groupby(["task", "technique"])[col].nunique() > 1).any())
+def _varying(runs: pd.DataFrame, cols: Sequence[str]) -> list[str]:
+    """Those of ``cols`` with more than one value (NaN aside) within some task and technique."""
+    if not cols:
+        return []
+    counts = runs.groupby(["task", "technique"])[list(cols)].nunique()
+    return [c for c in cols if bool((counts[c] > 1).any())]
 
 
 WINDOW = ("train_start", "train_episodes")

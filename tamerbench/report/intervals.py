@@ -118,7 +118,8 @@ def interval_estimates(runs: pd.DataFrame, by: Sequence[str], rng: np.random.Gen
     Long format: ``[*by, metric, estimator, n, estimate, low, high]``.
     """
     rows = []
-    for key, g in runs.groupby(list(by), sort=True, dropna=False):
+    narrow = runs[list(dict.fromkeys([*by, *metrics, *([strata] if strata else [])]))]
+    for key, g in narrow.groupby(list(by), sort=True, dropna=False):
         key = key if isinstance(key, tuple) else (key,)
         vals = g[list(metrics)].to_numpy(dtype=float)
         boot = None

@@ -59,9 +59,13 @@ def _seconds(episodes: pd.DataFrame) -> pd.Series:
     return total
 
 
-def _sarsa_condition(conds: pd.DataFrame, row: pd.Series) -> str | None:
-    """The one SARSA-only condition ``row`` pairs with (same task, variant and mode if any)."""
-    cands = claims.matched_baselines(conds, row, "sarsa")
+def _sarsa_condition(conds: pd.DataFrame, row: pd.Series,
+                     match: claims.Matcher | None = None) -> str | None:
+    """The one SARSA-only condition ``row`` pairs with (same task, variant and mode if any).
+
+    ``match``: ``conds``'s :class:`claims.Matcher`, when the caller asks for many rows.
+    """
+    cands = (match or claims.Matcher(conds)).baselines(row, "sarsa")
     if len(cands) > 1 and "mode" in conds:
         same = [c for c in cands
                 if (conds.loc[conds["condition"] == c, "mode"] == row["mode"]).all()]
@@ -85,8 +89,9 @@ def paired_gains(runs: pd.DataFrame, episodes: pd.DataFrame | None = None) -> pd
         conds = claims.conditions(grp)
         with_trainer = conds[(conds["technique"] != "sarsa")
                              & conds["trainer"].notna() & (conds["trainer"] != "none")]
+        match = claims.Matcher(conds)
         for _, row in with_trainer.iterrows():
-            base = _sarsa_condition(conds, row)
+            base = _sarsa_condition(conds, row, match)
             if base is None:
                 continue
             mine = grp[grp["condition"] == row["condition"]]

@@ -447,7 +447,8 @@ def _scores(ctx: Context, task: str) -> Planned:
     bounds = _bounds(ctx.runs, task)
     if bounds is not None:
         summ = summ.assign(low=summ["low"].clip(*bounds), high=summ["high"].clip(*bounds))
-    values = {(c, m): g[m].to_numpy(dtype=float) for c, g in ctx.runs.groupby("condition")
+    values = {(c, m): g[m].to_numpy(dtype=float)
+              for c, g in ctx.runs[["condition", *stats.METRICS]].groupby("condition")
               for m in stats.METRICS}
     title = f"{ctx.prefix}{task}: per-run scores"
     cut = " (intervals cut to the possible return range)" if bounds else ""

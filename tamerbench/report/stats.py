@@ -310,7 +310,8 @@ def summarize(runs: pd.DataFrame, by: Sequence[str], confidence: float = 0.95) -
     keys (e.g. ``trainer_*`` of a run without trainer) are kept.
     """
     rows = []
-    for key, grp in runs.groupby(list(by), sort=True, dropna=False):
+    narrow = runs[list(dict.fromkeys([*by, *METRICS]))]  # groups of the wide frame are slow
+    for key, grp in narrow.groupby(list(by), sort=True, dropna=False):
         for metric in METRICS:
             iv = mean_ci(grp[metric], confidence)
             rows.append((*key, metric, len(grp), iv.estimate, iv.low, iv.high))
