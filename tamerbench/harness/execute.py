@@ -814,7 +814,6 @@ def _run_study(study: Study, out_root: str | Path, backend: str, workers: int | 
         info: dict[str, Any] = {}
         session = ray_session(workers, address, info) if backend == "ray" else \
             contextlib.nullcontext(1)
-        warm = _Warm([s for _, s in pending]) if backend == "ray" and run_fn is None else None
         with session as slots:
             try:
                 store.begin(backend=backend, workers=workers, address=address,
@@ -823,44 +822,12 @@ def _run_study(study: Study, out_root: str | Path, backend: str, workers: int | 
                 raise RunError(f"cannot write results: {results.io_reason(exc)}") from None
             sink = _Sink(store, pending, Progress(len(pending), enabled=progress))
             _execute(pending, sink, backend, run_fn, slots, workers is not None and bool(address),
-                     child, warm)
+                     child)
     finally:
         store.release()
     if sink.failures:
         raise StudyFailed(sink.failures, len(study.specs))
     return store.root
-
-
-class _Warm:
-    """``tamerbench.engine.loop.warm_cache(specs)`` in a thread, started at once.
-
-    The driver compiles (or loads) the engine while Ray starts: numba's compile and
-    ``ray.init``'s waiting on its processes overlap. A daemon thread, so Ctrl-C during a
-    cold compile does not wait for it.
-    """
-
-    def __init__(self, specs: Sequence[RunSpec]) -> None:
-        import threading
-
-        self._error: BaseException | None = None
-        self._thread = threading.Thread(target=self._warm, args=(specs,), daemon=True,
-                                        name="tamerbench-warm-cache")
-        self._thread.start()
-
-    def _warm(self, specs: Sequence[RunSpec]) -> None:
-        try:
-            from tamerbench.engine.loop import warm_cache
-
-            warm_cache(specs)
-        except BaseException as exc:  # re-raised in the driver's thread by wait()
-            self._error = exc
-
-    def wait(self) -> None:
-        """Return once the cache is warm; raise what the warm-up raised."""
-        while self._thread.is_alive():
-            self._thread.join(0.2)  # short joins: Ctrl-C reaches the driver meanwhile
-        if self._error is not None:
-            raise self._error
 
 
 def _nothing_to_do(store: results.Store, noted: dict[str, Any], progress: bool) -> None:
@@ -881,20 +848,17 @@ def _nothing_to_do(store: results.Store, noted: dict[str, Any], progress: bool) 
 
 
 def _execute(pending: list[Item], sink: _Sink, backend: str, run_fn: RunFn | None,
-             slots: int, strict: bool, child: _Child | None = None,
-             warm: _Warm | None = None) -> None:
-    """Run ``pending`` and record the session's end in the manifest, however it ends.
-
-    ``warm``: the engine's cache, warmed while Ray started (compiled once here, so the
-    workers load numba's cache); waited for before the first run is dispatched.
-    """
+             slots: int, strict: bool, child: _Child | None = None) -> None:
+    """Run ``pending`` and record the session's end in the manifest, however it ends."""
     status, error = "interrupted", None
     try:
         if backend == "serial":
             _run_serial(pending, sink, run_fn, child=child)
         else:
-            if warm is not None:
-                warm.wait()
+            if run_fn is None:  # compile once here; the workers then load numba's cache
+                from tamerbench.engine.loop import warm_cache
+
+                warm_cache(s for _, s in pending)
             groups = _groups(_costs(s for _, s in pending), slots, TASK_SECONDS)
             _run_ray([[pending[i] for i in g] for g in groups], sink, run_fn,
                      slots if strict else 2 * slots)
