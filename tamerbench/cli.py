@@ -175,6 +175,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the process exit code."""
     args = build_parser().parse_args(argv)
     module_name, func_name = args.handler.split(":")
+    if args.command == "run" and getattr(args, "backend", None) == "serial":
+        from tamerbench.harness import child  # light: starts importing the engine at once
+
+        child.prestart()
     try:
         module = __import__(module_name, fromlist=[func_name])
         return int(getattr(module, func_name)(args) or 0)

@@ -275,6 +275,32 @@ def test_the_serial_driver_leaves_the_engine_to_its_child(tmp_path):
         np.testing.assert_array_equal(rows["reward"].to_numpy(), run(spec)["reward"])
 
 
+def test_the_serial_child_module_imports_neither_pandas_nor_the_engine():
+    """The serial child starts light: its module needs numpy only, so the child spends its
+    first moments importing the engine, not the results store."""
+    code = ("import sys, tamerbench.harness.child; "
+            "print(sorted(m for m in ('pandas', 'pyarrow', 'numba', 'tamerbench.harness.results',"
+            " 'tamerbench.engine.loop') if m in sys.modules))")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "[]"
+
+
+def test_a_serial_run_whose_arrays_fail_the_check_fails_alone(tmp_path):
+    """The driver checks the child's arrays (``results.check_arrays``) as a Ray worker does:
+    a run without ``reward`` fails, the others are written."""
+    path, out = study_file(tmp_path), tmp_path / "out"
+    study = load_study(path)
+    bad = {s.run_id for s in study.specs if s.sarsa.alpha == 0.1}
+    with pytest.raises(StudyFailed) as info:
+        run_study(study, out, backend="serial", run_fn=fake_run.NoRewardFor(0.1),
+                  progress=False)
+    assert {f["run_id"] for f in info.value.failures} == bad and 0 < len(bad) < len(study.specs)
+    assert all("run returned no reward" in f["error"] for f in info.value.failures)
+    assert set(results.load(out / "tiny")["run_id"]) == {s.run_id for s in study.specs} - bad
+
+
 # --- damaged files, the lock -------------------------------------------------------------------
 
 @pytest.mark.parametrize("how", ["truncated", "garbage", "short", "copy"])

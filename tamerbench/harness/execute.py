@@ -8,8 +8,9 @@ in part files of a few seconds of results each, atomically; a run held by a veri
 is never redone, so ``resume`` (after Ctrl-C, a failure, a full disk or a lost node) runs
 exactly the missing ones.
 
-Serial: runs execute one after another in a child process, so Ctrl-C stops a long run at
-once (the driver kills the child) and a crash of the engine fails one run, not the study.
+Serial: runs execute one after another in a child process (:mod:`tamerbench.harness.child`),
+so Ctrl-C stops a long run at once (the driver kills the child) and a crash of the engine
+fails one run, not the study.
 
 Ray: without an address (``--address`` or ``$RAY_ADDRESS``) a local instance with
 ``workers`` (default: all) CPUs is started and shut down afterwards; a watchdog process
@@ -22,32 +23,30 @@ worker dies is retried by Ray (``MAX_RETRIES``).
 from __future__ import annotations
 
 import contextlib
-import ctypes
 import functools
 import math
 import os
 import resource
-import signal
 import socket
 import subprocess
 import sys
 import time
 import traceback
 from collections import deque
-from collections.abc import Callable, Iterable, Iterator, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from tamerbench.base.errors import UserError
+from tamerbench.harness import child as serial
 from tamerbench.harness import results
+from tamerbench.harness.child import EngineRun, Outcome, RunFn
 from tamerbench.harness.progress import Progress
 from tamerbench.harness.study import STEPS_PER_SECOND, Study, load_study, max_env_steps
 from tamerbench.spec import RunSpec
 
-RunFn = Callable[[RunSpec], dict[str, np.ndarray]]
-Outcome = tuple[str, dict[str, np.ndarray] | None, str | None]
 Item = tuple[str, RunSpec]  # (run_id, spec)
 
 BACKENDS = ("ray", "serial")
@@ -79,24 +78,6 @@ class RunError(Exception):
 
 
 # --- work in a worker (or in the serial child) -------------------------------------------------
-
-class EngineRun:
-    """:func:`tamerbench.engine.loop.run`, imported at the first call or by :meth:`load`.
-
-    Picklable by reference without importing the engine, so a driver hands it to the
-    serial child without importing numba itself.
-    """
-
-    def __call__(self, spec: RunSpec) -> dict[str, np.ndarray]:
-        """The run of ``spec`` (:func:`tamerbench.engine.loop.run`)."""
-        from tamerbench.engine.loop import run
-
-        return run(spec)
-
-    def load(self) -> None:
-        """Import the engine now."""
-        import tamerbench.engine.loop  # noqa: F401
-
 
 def default_run_fn() -> RunFn:
     """The engine's run function (:class:`EngineRun`)."""
@@ -182,113 +163,18 @@ class _Sink:
 
 # --- serial: a child process -------------------------------------------------------------------
 
-def _die_with_parent() -> None:
-    """Ask Linux to kill this process when its parent dies (no-op elsewhere)."""
-    if sys.platform.startswith("linux"):
-        with contextlib.suppress(OSError, AttributeError):
-            ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
-
-
-def _child_main(read_fd: int, write_fd: int) -> None:
-    """The serial child: receive the run function, then run each ``(run_id, spec)``.
-
-    The engine's run function (:class:`EngineRun`) imports the engine here at once: the
-    driver sends it as soon as the child starts, so the import runs while the driver
-    opens the results folder.
-    """
-    from multiprocessing.connection import Connection
-
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the driver handles Ctrl-C
-    _die_with_parent()
-    inbox, outbox = Connection(read_fd, writable=False), Connection(write_fd, readable=False)
-    try:
-        run_fn = inbox.recv()
-        if isinstance(run_fn, EngineRun):
-            run_fn.load()
-        while (item := inbox.recv()) is not None:
-            run_id, spec = item
-            outbox.send(run_batch([spec], run_fn, [run_id])[0])
-    except (EOFError, BrokenPipeError):
-        return
-
-
-CHILD = ("import sys; from tamerbench.harness.execute import _child_main; "
-         "_child_main(*map(int, sys.argv[1:]))")
-
-
-class _Child:
-    """One child process that runs specs (a fresh interpreter); restarted if it dies."""
-
-    def __init__(self, run_fn: RunFn | None) -> None:
-        self.run_fn = run_fn
-        self.proc: subprocess.Popen | None = None
-        self.inbox: Any = None
-        self.outbox: Any = None
-
-    def start(self) -> None:
-        """Start the child now (else at the first :meth:`send`), so it loads while we prepare."""
-        if self.proc is None:
-            self._start()
-
-    def _start(self) -> None:
-        from multiprocessing.connection import Connection
-
-        to_child, from_parent = os.pipe()
-        to_parent, from_child = os.pipe()
-        env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in sys.path if p))
-        self.proc = subprocess.Popen([sys.executable, "-c", CHILD, str(to_child),
-                                      str(from_child)], pass_fds=(to_child, from_child),
-                                     env=env, stdin=subprocess.DEVNULL)
-        os.close(to_child)
-        os.close(from_child)
-        self.outbox = Connection(from_parent, readable=False)
-        self.inbox = Connection(to_parent, writable=False)
-        self.outbox.send(self.run_fn)
-
-    def send(self, item: Item) -> None:
-        """Queue one spec for the child (started if needed); a dead child shows in receive."""
-        if self.proc is None:
-            self._start()
-        with contextlib.suppress(OSError):
-            self.outbox.send(item)
-
-    def receive(self, tick: Callable[[], None]) -> Outcome | str:
-        """The next outcome, or why the child died; Ctrl-C (KeyboardInterrupt) comes at once."""
-        while not self.inbox.poll(0.2):
-            if self.proc is not None and self.proc.poll() is not None:
-                code = self.proc.returncode
-                self.close()
-                return f"the run's process died (exit code {code})"
-            tick()
-        try:
-            return self.inbox.recv()
-        except (EOFError, OSError):
-            self.close()
-            return "the run's process died while sending its result"
-
-    def close(self) -> None:
-        """Stop the child (kill it if it is busy)."""
-        for conn in (self.inbox, self.outbox):
-            if conn is not None:
-                conn.close()
-        self.inbox = self.outbox = None
-        if self.proc is not None:
-            if self.proc.poll() is None:
-                self.proc.kill()
-            self.proc.wait()
-            self.proc = None
-
-
 def _run_serial(items: list[Item], sink: _Sink, run_fn: RunFn | None,
-                ahead: int = SERIAL_AHEAD, child: _Child | None = None) -> None:
+                ahead: int = SERIAL_AHEAD, child: serial.Child | None = None) -> None:
     """Run every spec in a child process, handing each result to the sink as it comes.
 
     Up to ``ahead`` specs are queued at the child, so it never waits for the driver. The
     child answers in order; if it dies, the run it was on fails and the rest are re-sent to
-    a new child. ``child``: one already started (with ``run_fn``), else a new one; closed
-    at the end either way.
+    a new child. Arrays that fail ``results.check_arrays`` make a failed run, as in a Ray
+    worker. ``child``: one already started (with ``run_fn``), else a new one; closed at
+    the end either way.
     """
-    child, queue, sent = child or _Child(run_fn), deque(items), deque()
+    child = child or serial.Child(run_fn or default_run_fn())
+    queue, sent = deque(items), deque()
     try:
         while queue or sent:
             while queue and len(sent) < ahead:
@@ -302,9 +188,20 @@ def _run_serial(items: list[Item], sink: _Sink, run_fn: RunFn | None,
                 sent.clear()
                 continue
             assert outcome[0] == run_id, "the child answers in order"
-            sink.take([outcome])
+            sink.take([_checked(outcome)])
     finally:
         child.close()
+
+
+def _checked(outcome: Outcome) -> Outcome:
+    """The child's outcome, or a failed run if its arrays fail ``results.check_arrays``."""
+    run_id, arrays, error = outcome
+    if error is None and arrays is not None:
+        try:
+            results.check_arrays(arrays)
+        except ValueError:
+            return run_id, None, traceback.format_exc()
+    return outcome
 
 
 # --- Ray ---------------------------------------------------------------------------------------
@@ -788,10 +685,9 @@ def run_study(study: Study, out_root: str | Path = "results", backend: str = "ra
         check_head(address)
     if backend == "serial" and run_fn is None:
         run_fn = default_run_fn()  # resolved here, sent to the child by reference
-    child = _Child(run_fn) if backend == "serial" else None
+    # the child imports the engine while the folder is opened (prestarted by the CLI)
+    child = serial.take(run_fn) if backend == "serial" else None
     try:
-        if child is not None:
-            child.start()  # the child imports the engine while the folder is opened
         root = _run_study(study, out_root, backend, workers, address, resume, extend, run_fn,
                           progress, child)
     finally:
@@ -802,7 +698,7 @@ def run_study(study: Study, out_root: str | Path = "results", backend: str = "ra
 
 def _run_study(study: Study, out_root: str | Path, backend: str, workers: int | None,
                address: str | None, resume: bool, extend: bool, run_fn: RunFn | None,
-               progress: bool, child: _Child | None) -> Path:
+               progress: bool, child: serial.Child | None) -> Path:
     """:func:`run_study` after its options are checked (``child``: the serial backend's)."""
     store = results.open_store(study, out_root, resume=resume, extend=extend)
     store.acquire()
@@ -848,7 +744,7 @@ def _nothing_to_do(store: results.Store, noted: dict[str, Any], progress: bool) 
 
 
 def _execute(pending: list[Item], sink: _Sink, backend: str, run_fn: RunFn | None,
-             slots: int, strict: bool, child: _Child | None = None) -> None:
+             slots: int, strict: bool, child: serial.Child | None = None) -> None:
     """Run ``pending`` and record the session's end in the manifest, however it ends."""
     status, error = "interrupted", None
     try:

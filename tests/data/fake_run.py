@@ -117,3 +117,16 @@ class Spin:
             Path(self.marker).touch()
             re.match(r"(a+)+$", "a" * 60 + "b")  # catastrophic backtracking: years in C
         return fake_run(spec)
+
+
+class NoRewardFor:
+    """fake_run, without its ``reward`` array for runs whose ``sarsa.alpha`` is ``alpha``."""
+
+    def __init__(self, alpha: float) -> None:
+        self.alpha = alpha
+
+    def __call__(self, spec: RunSpec) -> dict[str, np.ndarray]:
+        out = fake_run(spec)
+        if spec.sarsa.alpha == self.alpha:
+            del out["reward"]
+        return out
