@@ -252,20 +252,29 @@ def test_cli_run_with_the_real_engine(tmp_path, capsys):
     assert (frame["steps"] > 0).all()
 
 
+def _imported_in_fresh_python(code: str, names: str, timeout: float = 600) -> list[str]:
+    """Run ``code`` in a fresh interpreter; which of the modules ``names`` it imported.
+
+    ``names`` is a Python expression, a predicate on a module name (variable ``m``).
+    """
+    probe = f"{code}; import sys; print(sorted(m for m in sys.modules if {names}))"
+    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
+                          timeout=timeout)
+    assert done.returncode == 0, done.stderr
+    return eval(done.stdout.strip())  # noqa: S307 - a list literal printed by the probe
+
+
 def test_the_serial_driver_leaves_the_engine_to_its_child(tmp_path):
     """A serial run of the real engine: the driver never imports numba (its child does,
     at start-up, while the driver opens the folder), and the rows are those of a run in
     this process."""
     path, out = study_file(tmp_path, runs=1), tmp_path / "out"
-    code = ("import sys; from tamerbench.harness.execute import run_study; "
+    code = ("from tamerbench.harness.execute import run_study; "
             "from tamerbench.harness.study import load_study; "
             f"run_study(load_study({str(path)!r}), {str(out)!r}, backend='serial', "
-            "progress=False); print(sorted(m for m in sys.modules if m.split('.')[0] == "
-            "'numba' or m == 'tamerbench.engine.loop'))")
-    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                          timeout=600)
-    assert done.returncode == 0, done.stderr
-    assert done.stdout.strip() == "[]"
+            "progress=False)")
+    assert _imported_in_fresh_python(
+        code, "m.split('.')[0] == 'numba' or m == 'tamerbench.engine.loop'") == []
     from tamerbench.engine.loop import run
 
     study = load_study(path)
@@ -278,13 +287,9 @@ def test_the_serial_driver_leaves_the_engine_to_its_child(tmp_path):
 def test_the_serial_child_module_imports_neither_pandas_nor_the_engine():
     """The serial child starts light: its module needs numpy only, so the child spends its
     first moments importing the engine, not the results store."""
-    code = ("import sys, tamerbench.harness.child; "
-            "print(sorted(m for m in ('pandas', 'pyarrow', 'numba', 'tamerbench.harness.results',"
-            " 'tamerbench.engine.loop') if m in sys.modules))")
-    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                          timeout=120)
-    assert done.returncode == 0, done.stderr
-    assert done.stdout.strip() == "[]"
+    heavy = "m in ('pandas', 'pyarrow', 'numba', 'tamerbench.harness.results', " \
+        "'tamerbench.engine.loop')"
+    assert _imported_in_fresh_python("import tamerbench.harness.child", heavy, 120) == []
 
 
 def test_a_serial_run_whose_arrays_fail_the_check_fails_alone(tmp_path):
