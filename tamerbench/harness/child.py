@@ -7,7 +7,7 @@ arrays (``results.check_arrays``) as it receives them. This module imports numpy
 nothing of the results store or pandas, so the child starts quickly; and ``tamerbench run
 --backend serial`` starts it before the driver imports anything heavy (:func:`prestart`),
 so it imports the engine and loads numba's cache while the driver reads the study and
-opens the results folder (docs/engine.md, "Compiling").
+opens the results folder (docs/engine.md, "Compiled code and its cache").
 """
 
 from __future__ import annotations
