@@ -163,17 +163,15 @@ class _Sink:
 
 # --- serial: a child process -------------------------------------------------------------------
 
-def _run_serial(items: list[Item], sink: _Sink, run_fn: RunFn | None,
-                ahead: int = SERIAL_AHEAD, child: serial.Child | None = None) -> None:
-    """Run every spec in a child process, handing each result to the sink as it comes.
+def _run_serial(items: list[Item], sink: _Sink, child: serial.Child,
+                ahead: int = SERIAL_AHEAD) -> None:
+    """Run every spec in ``child``, handing each result to the sink as it comes.
 
     Up to ``ahead`` specs are queued at the child, so it never waits for the driver. The
     child answers in order; if it dies, the run it was on fails and the rest are re-sent to
-    a new child. Arrays that fail ``results.check_arrays`` make a failed run, as in a Ray
-    worker. ``child``: one already started (with ``run_fn``), else a new one; closed at
-    the end either way.
+    it restarted. Arrays that fail ``results.check_arrays`` make a failed run, as in a Ray
+    worker. The child is closed at the end (at once on Ctrl-C, killing a busy one).
     """
-    child = child or serial.Child(run_fn or default_run_fn())
     queue, sent = deque(items), deque()
     try:
         while queue or sent:
@@ -749,7 +747,8 @@ def _execute(pending: list[Item], sink: _Sink, backend: str, run_fn: RunFn | Non
     status, error = "interrupted", None
     try:
         if backend == "serial":
-            _run_serial(pending, sink, run_fn, child=child)
+            assert child is not None, "run_study starts the serial child"
+            _run_serial(pending, sink, child)
         else:
             if run_fn is None:  # compile once here; the workers then load numba's cache
                 from tamerbench.engine.loop import warm_cache

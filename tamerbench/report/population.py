@@ -59,13 +59,12 @@ def _seconds(episodes: pd.DataFrame) -> pd.Series:
     return total
 
 
-def _sarsa_condition(conds: pd.DataFrame, row: pd.Series,
-                     match: claims.Matcher | None = None) -> str | None:
+def _sarsa_condition(conds: pd.DataFrame, row: pd.Series, match: claims.Matcher) -> str | None:
     """The one SARSA-only condition ``row`` pairs with (same task, variant and mode if any).
 
-    ``match``: ``conds``'s :class:`claims.Matcher`, when the caller asks for many rows.
+    ``match``: ``conds``'s :class:`claims.Matcher`, made once for all its rows.
     """
-    cands = (match or claims.Matcher(conds)).baselines(row, "sarsa")
+    cands = match.baselines(row, "sarsa")
     if len(cands) > 1 and "mode" in conds:
         same = [c for c in cands
                 if (conds.loc[conds["condition"] == c, "mode"] == row["mode"]).all()]

@@ -387,17 +387,12 @@ def _bounds(runs: pd.DataFrame, task: str) -> tuple[float, float] | None:
 
 
 Planned = list[tuple[str, figures.Drawing, str]]
-"""Figures of a section, computed before the section is added: (name, drawing, caption)."""
+"""Figures computed before they are added to the page: (name, drawing, caption)."""
 
 
-def _add_figures(doc: Doc, planned: Planned) -> None:
-    for name, drawing, caption in planned:
-        doc.figure(name, drawing, caption)
-
-
-def _figure_plan(ctx: Context, task: str) -> dict[str, Planned]:
-    """The learning-curve and per-run score figures of one study's task, by section."""
-    return {"curves": _curves(ctx, task), "scores": _scores(ctx, task)}
+def _figure_plan(ctx: Context, task: str) -> Planned:
+    """The learning-curve figures, then the per-run score figure, of one study's task."""
+    return [*_curves(ctx, task), *_scores(ctx, task)]
 
 
 def _curves(ctx: Context, task: str) -> Planned:
@@ -690,14 +685,13 @@ def _diagnostics(doc: Doc, ctx: Context) -> None:
     doc.table(table.astype(str).replace({"nan": "n/a"}), "trainer diagnostics")
 
 
-def _task_sections(doc: Doc, ctx: Context, plan: Mapping[str, Planned] | None = None) -> None:
-    """Every section of one study's task (``plan``: its :func:`_figure_plan`, if made)."""
+def _task_sections(doc: Doc, ctx: Context, plan: Planned) -> None:
+    """Every section of one study's task; ``plan``: its :func:`_figure_plan`."""
     task = str(ctx.runs["task"].iloc[0])
-    plan = plan or _figure_plan(ctx, task)
     doc.heading(2, f"{ctx.prefix}Task: {task}" if not ctx.prefix else f"{ctx.prefix}{task}")
     _power(doc, ctx)
-    _add_figures(doc, plan["curves"])
-    _add_figures(doc, plan["scores"])
+    for name, drawing, caption in plan:
+        doc.figure(name, drawing, caption)
     _condition_table(doc, ctx)
     _comparisons(doc, ctx)
     _full_success(doc, ctx)
@@ -822,21 +816,18 @@ def _sections(doc: Doc, ctx: Context, warnings: Sequence[str]) -> None:
         doc.heading(2, "Warnings: read these first")
         doc.bullets([f"WARNING: {w}" for w in warnings])
     _methods(doc, ctx)
-    def part(study: str, task: str) -> Context:
-        return ctx.subset(study).subset(task=task) if len(ctx.studies) == 1 \
-            else ctx.subset(study, task)
-
-    parts = [(study, task) for study in ctx.studies
-             for task in sorted(ctx.subset(study).runs["task"].unique())]
+    runs = ctx.runs
+    parts = [(study, task) for study in ctx.studies for task in sorted(
+        (runs[runs["study"] == study] if "study" in runs else runs)["task"].unique())]
     plans = []  # each part's first figures, handed to the painter before anything else
     for study, task in parts:
-        plans.append(_figure_plan(part(study, task), str(task)))
-        for name, drawing, _ in (*plans[-1]["curves"], *plans[-1]["scores"]):
+        plans.append(_figure_plan(ctx.subset(study, task), str(task)))
+        for name, drawing, _ in plans[-1]:
             doc.draw_early(name, drawing)
     # Sections over every study go here, one call each.
     findings.add_findings(doc, ctx.runs, ctx.episodes, ctx.alpha)
-    for (study, task), plan in zip(parts, plans, strict=True):
-        _task_sections(doc, part(study, task), plan)
+    for (study, task), plan in zip(parts, plans, strict=True):  # subsets made again, not kept
+        _task_sections(doc, ctx.subset(study, task), plan)
     pairs = families.add_technique_comparisons(doc, ctx.runs, ctx.alpha)
     families.add_exploratory(doc, ctx.runs, ctx.alpha, pairs)
     intervals.add_intervals(doc, ctx.runs, ctx.rng)
