@@ -116,6 +116,29 @@ def test_knn_ties_broken_by_insertion_order(samples, queries):
     check_against_brute(model, per, [np.array(q) / 4.0 for q in queries])
 
 
+def test_knn_warm_start_along_a_trajectory_matches_brute_force():
+    """Queries a small step apart, samples added between them (k grows), a NaN query: the
+    warm start (the last query's neighbours bound the next search) finds the same k."""
+    rng = np.random.default_rng(7)
+    low, high = -np.ones(4), np.ones(4)
+    walk = np.cumsum(rng.normal(0, 0.03, (900, 4)), axis=0)
+    model = hhat.make_knn(2, low, high, capacity=900, leaf_size=8, min_tail=8)
+    per = fill(model, walk[:400], rng.integers(0, 2, 400), rng.normal(size=400))
+    queries = walk[100:160] + rng.normal(0, 0.005, (60, 4))
+    check_against_brute(model, per, queries)
+    assert np.all(model.n_last == [hhat.knn_k(int(n)) for n in model.count])  # warm
+    for chunk in range(5):  # grow the model between stretches of the trajectory
+        lo = 400 + 100 * chunk
+        more = fill(model, walk[lo:lo + 100], rng.integers(0, 2, 100), rng.normal(size=100))
+        for a in range(2):
+            per[a][0].extend(more[a][0])
+            per[a][1].extend(more[a][1])
+        check_against_brute(model, per, walk[lo + 50:lo + 70] + rng.normal(0, 0.005, (20, 4)))
+    out = np.zeros(2)
+    hhat.knn_predict(model, np.full(4, np.nan), out)  # a NaN query leaves later ones exact
+    check_against_brute(model, per, walk[800:810])
+
+
 def test_knn_small_cases_by_hand():
     model = hhat.make_knn(2, [0.0], [10.0], capacity=4)
     out = np.full(2, np.nan)

@@ -147,6 +147,12 @@ class KnnModel(NamedTuple):
     squared Euclidean, summed in dimension order; ties in distance go to the earlier
     sample; a subtree is skipped only if its lower bound is strictly above the k-th best.
 
+    Warm start: each action remembers the k neighbours of its last query. Their largest
+    distance to the next query bounds that query's k-th nearest distance from above (they
+    are k samples), so from the first sample on, the search rejects every sample and
+    subtree beyond it. Consecutive states of a run lie close together, so the bound is
+    tight and most of the search is skipped; the neighbours found are the same.
+
     Attributes:
         points: (n_actions, capacity, dim) normalised sample states.
         labels: (n_actions, capacity) sample labels.
@@ -166,6 +172,8 @@ class KnnModel(NamedTuple):
         stack: Work area: (depth, 3) node, first and end position of pending subtrees.
         query: Work area: the normalised query state. Not thread safe; one model per run.
         k: Neighbours per query (0: max(1, floor(sqrt(count)))); never more than the samples.
+        last: (n_actions, k_max) the last query's neighbours per action (warm start).
+        n_last: (n_actions,) how many of ``last`` are set (0: none yet).
     """
 
     points: np.ndarray
@@ -186,6 +194,8 @@ class KnnModel(NamedTuple):
     stack: np.ndarray
     query: np.ndarray
     k: int
+    last: np.ndarray
+    n_last: np.ndarray
 
 
 def make_knn(n_actions: int, low: np.ndarray, high: np.ndarray, capacity: int,
@@ -210,14 +220,19 @@ def make_knn(n_actions: int, low: np.ndarray, high: np.ndarray, capacity: int,
         depth += 1
     k_max = max(1, math.isqrt(capacity), k)
     n_nodes = 2 ** (depth + 1)
-    return KnnModel(np.zeros((n_actions, capacity, dim)), np.zeros((n_actions, capacity)),
-                    np.zeros(n_actions, np.int64), np.zeros(n_actions, np.int64),
-                    np.zeros((n_actions, capacity), np.int64),
-                    np.zeros((n_actions, n_nodes), np.int64), np.zeros((n_actions, n_nodes)),
-                    np.zeros((n_actions, n_nodes, dim)), np.zeros((n_actions, n_nodes, dim)),
-                    low, high, int(leaf_size), int(min_tail), np.zeros(k_max),
-                    np.zeros(k_max, np.int64), np.zeros((depth + 3, 3), np.int64),
-                    np.zeros(dim), int(k))
+    return KnnModel(points=np.zeros((n_actions, capacity, dim)),
+                    labels=np.zeros((n_actions, capacity)),
+                    count=np.zeros(n_actions, np.int64), n_tree=np.zeros(n_actions, np.int64),
+                    order=np.zeros((n_actions, capacity), np.int64),
+                    split_dim=np.zeros((n_actions, n_nodes), np.int64),
+                    split_val=np.zeros((n_actions, n_nodes)),
+                    box_lo=np.zeros((n_actions, n_nodes, dim)),
+                    box_hi=np.zeros((n_actions, n_nodes, dim)),
+                    low=low, high=high, leaf_size=int(leaf_size), min_tail=int(min_tail),
+                    heap_d=np.zeros(k_max), heap_i=np.zeros(k_max, np.int64),
+                    stack=np.zeros((depth + 3, 3), np.int64), query=np.zeros(dim), k=int(k),
+                    last=np.zeros((n_actions, k_max), np.int64),
+                    n_last=np.zeros(n_actions, np.int64))
 
 
 @kernel
@@ -259,6 +274,7 @@ def knn_predict(m: KnnModel, state: np.ndarray, out: np.ndarray) -> None:
             continue
         chosen = m.heap_i
         _sort_ascending(chosen, size)  # in place: the heap is rebuilt by every search
+        _remember(m, a, size)
         total = 0.0
         for j in range(size):
             total += m.labels[a, chosen[j]]
@@ -271,9 +287,35 @@ def knn_neighbours(m: KnnModel, action: int, state: np.ndarray, out: np.ndarray)
     _normalise(m, state)
     size = _search(m, action)
     _sort_ascending(m.heap_i, size)
+    _remember(m, action, size)
     for j in range(size):
         out[j] = m.heap_i[j]
     return size
+
+
+@kernel
+def _remember(m: KnnModel, a: int, size: int) -> None:
+    """Keep the neighbours just found (``m.heap_i[:size]``) for action ``a``'s next search."""
+    for j in range(size):
+        m.last[a, j] = m.heap_i[j]
+    m.n_last[a] = size
+
+
+@kernel
+def _warm_bound(pts: np.ndarray, last: np.ndarray, n_last: int, k: int, q: np.ndarray) -> float:
+    """An upper bound on the k-th nearest squared distance to ``q``: inf when unknown.
+
+    ``last[:n_last]`` are the previous query's neighbours; when they are k samples, the
+    largest of their distances to ``q`` bounds the k-th nearest. A NaN distance gives inf.
+    """
+    if n_last != k:
+        return np.inf
+    bound = 0.0
+    for j in range(k):
+        d2 = _dist2(pts[last[j]], q)
+        if not d2 <= bound:
+            bound = d2  # larger, or NaN: a NaN bound fails every test below, so use inf
+    return bound if bound == bound else np.inf
 
 
 @kernel
@@ -317,11 +359,12 @@ def _search(m: KnnModel, a: int) -> int:
     if n == 0:
         return 0
     k = knn_k(n) if m.k <= 0 else min(m.k, n)
-    size = _scan_tail(m.points[a], m.n_tree[a], n, m.query, m.heap_d, m.heap_i, 0 * k, k)
+    b0 = _warm_bound(m.points[a], m.last[a], m.n_last[a], k, m.query)
+    size = _scan_tail(m.points[a], m.n_tree[a], n, m.query, m.heap_d, m.heap_i, 0 * k, k, b0)
     if m.n_tree[a] > 0:
         size = _tree_search(m.points[a], m.order[a], m.split_dim[a], m.split_val[a],
                             m.box_lo[a], m.box_hi[a], m.n_tree[a], m.leaf_size, m.query,
-                            m.heap_d, m.heap_i, m.stack, size, k)
+                            m.heap_d, m.heap_i, m.stack, size, k, b0)
     return size
 
 
@@ -329,8 +372,10 @@ def _search(m: KnnModel, a: int) -> int:
 def _tree_search(pts: np.ndarray, order: np.ndarray, split_dim: np.ndarray,
                  split_val: np.ndarray, box_lo: np.ndarray, box_hi: np.ndarray, n_tree: int,
                  leaf_size: int, q: np.ndarray, hd: np.ndarray, hi_: np.ndarray,
-                 stack: np.ndarray, size: int, k: int) -> int:
+                 stack: np.ndarray, size: int, k: int, b0: float) -> int:
     """Depth-first KD-tree search, nearer child first, skipping boxes beyond the k-th best.
+
+    ``b0`` bounds the k-th best from above before the heap is full (inf: no bound).
 
     Takes arrays rather than the model (numba passes NamedTuples by value, and loops over
     their members compile to slower code).
@@ -340,10 +385,11 @@ def _tree_search(pts: np.ndarray, order: np.ndarray, split_dim: np.ndarray,
     while top > 0:
         top -= 1
         node, lo, hi = stack[top, 0], stack[top, 1], stack[top, 2]
-        if size == k and _box_bound(box_lo[node], box_hi[node], q) > hd[0]:
+        if (size == k or b0 < np.inf) and \
+                _box_bound(box_lo[node], box_hi[node], q) > (hd[0] if size == k else b0):
             continue
         if hi - lo <= leaf_size:
-            size = _scan_leaf(pts, order, lo, hi, q, hd, hi_, size, k)
+            size = _scan_leaf(pts, order, lo, hi, q, hd, hi_, size, k, b0)
             continue
         mid = (lo + hi) // 2
         if q[split_dim[node]] < split_val[node]:
@@ -358,27 +404,31 @@ def _tree_search(pts: np.ndarray, order: np.ndarray, split_dim: np.ndarray,
 
 @kernel
 def _scan_tail(pts: np.ndarray, lo: int, hi: int, q: np.ndarray, hd: np.ndarray,
-               hi_: np.ndarray, size: int, k: int) -> int:
+               hi_: np.ndarray, size: int, k: int, b0: float) -> int:
     """Offer the samples ``lo..hi-1`` to the heap; return its size.
+
+    Until the heap is full a sample is offered only within ``b0`` (an upper bound on the
+    k-th best, inf for none); then only if it is no farther than the heap's worst.
 
     The heap arrays are passed, not the model: numba passes NamedTuples by value, and
     loops over struct members compile to slower code.
     """
     for i in range(lo, hi):
         d2 = _dist2(pts[i], q)
-        if size < k or d2 <= hd[0]:  # cheap rejection before the (non-inlined) call
+        # cheap rejection before the (non-inlined) call
+        if (size < k and b0 == np.inf) or d2 <= (hd[0] if size == k else b0):
             size = _offer(hd, hi_, size, k, d2, i)
     return size
 
 
 @kernel
 def _scan_leaf(pts: np.ndarray, order: np.ndarray, lo: int, hi: int, q: np.ndarray,
-               hd: np.ndarray, hi_: np.ndarray, size: int, k: int) -> int:
-    """Offer the samples ``order[lo:hi]`` to the heap; return its size."""
+               hd: np.ndarray, hi_: np.ndarray, size: int, k: int, b0: float) -> int:
+    """Offer the samples ``order[lo:hi]`` to the heap, as :func:`_scan_tail`; return its size."""
     for j in range(lo, hi):
         i = order[j]
         d2 = _dist2(pts[i], q)
-        if size < k or d2 <= hd[0]:
+        if (size < k and b0 == np.inf) or d2 <= (hd[0] if size == k else b0):
             size = _offer(hd, hi_, size, k, d2, i)
     return size
 
