@@ -8,7 +8,9 @@ The facts (Knox & Stone 2012 and the original human models):
   and their output range;
 * the paper's sessions: mountain car 16 training episodes in about 8 minutes, cart pole 12
   episodes in about 15 minutes, each trained by an author (an expert), the cart-pole Ĥ by
-  k-NN.
+  k-NN. These are the sessions of its simultaneous experiments (§4.2); the fits measure
+  them in a sequential TAMER-only session, and :func:`sim_sessions` checks the presets in
+  the paper's own simultaneous setting.
 
 :func:`traits` measures the same traits for any Ĥ — a fixed model, or one a simulated
 trainer trains in a sequential TAMER-only session — so presets can be fitted to the human
@@ -31,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from tamerbench.spec import HhatParams, RunSpec, TrainerParams
+from tamerbench.spec import HhatParams, RunSpec, TrainerParams, resolve
 
 HUMAN_MODELS = ("H1-100", "H2-100", "H1-1")
 """The original mountain-car human models (files ``<name>.model``)."""
@@ -101,12 +103,14 @@ def traits(spec: RunSpec) -> dict[str, float]:
 def mean_traits(specs: Iterable[RunSpec]) -> dict[str, tuple[float, float, int]]:
     """Mean, standard error and count of each trait over runs."""
     rows = [traits(s) for s in specs]
-    out = {}
-    for k in TRAIT_NAMES:
-        x = np.array([r[k] for r in rows])
-        se = float(x.std(ddof=1) / math.sqrt(len(x))) if len(x) > 1 else math.nan
-        out[k] = (float(x.mean()), se, len(x))
-    return out
+    return {k: _mean_se([r[k] for r in rows]) for k in TRAIT_NAMES}
+
+
+def _mean_se(x: Sequence[float]) -> tuple[float, float, int]:
+    """Mean, standard error (NaN for one value) and count."""
+    a = np.asarray(x, dtype=float)
+    se = float(a.std(ddof=1) / math.sqrt(len(a))) if len(a) > 1 else math.nan
+    return float(a.mean()), se, len(a)
 
 
 def human_spec(name: str, episodes: int = 20, directory: Path = HUMAN_DIR) -> RunSpec:
@@ -128,6 +132,160 @@ def session_spec(task: str, trainer: TrainerParams, replicate: int, episodes: in
                    train_episodes=SESSION_EPISODES[task], seed=seed, replicate=replicate,
                    hhat=HhatParams(kind=kind), trainer=trainer, study="calibration",
                    condition=trainer.preset)
+
+
+SIM_CS = {("mountain_car", "action_biasing"): 100.0, ("mountain_car", "control_sharing"): 2.0,
+          ("cart_pole", "action_biasing"): 200.0, ("cart_pole", "control_sharing"): 1.0}
+"""The paper's eligibility-module scale c_s per task and technique (§4.2)."""
+
+SIM_WINDOWS = {"mountain_car": ((1, SESSION_EPISODES["mountain_car"]), (21, 12)),
+               "cart_pole": ((1, SESSION_EPISODES["cart_pole"]), (26, 8))}
+"""The paper's simultaneous training windows, (first training episode, training episodes):
+from the start, or after 20 (mountain car) or 25 (cart pole) SARSA-only episodes (§4.2)."""
+
+SIM_PRESETS = {"mountain_car": ("knox-h1", "knox-h2", "typical"),
+               "cart_pole": ("expert-cp", "attentive", "ideal", "typical")}
+"""Presets whose simultaneous sessions ``tamerbench calibrate --sessions`` measures."""
+
+SIM_TECHNIQUES = ("action_biasing", "control_sharing")
+
+
+def sim_session_spec(task: str, trainer: TrainerParams, technique: str, replicate: int,
+                     window: tuple[int, int] | None = None, seed: int = 2012) -> RunSpec:
+    """A paper simultaneous run up to the end of its training window (§4.2).
+
+    The paper's session lengths (mountain car about 8 minutes, cart pole about 15) are those
+    of its simultaneous experiments: SARSA(λ) learns throughout, and action biasing or
+    control sharing (c_s of :data:`SIM_CS`, eligibility a = 0.2) brings in the Ĥ being
+    trained during the window (default: the first of :data:`SIM_WINDOWS`, from episode 1).
+    The run stops at the window's end: a run's episodes do not depend on how many follow.
+    """
+    first, n = window or SIM_WINDOWS[task][0]
+    kind = "linear" if task == "mountain_car" else "knn"
+    return RunSpec(task=task, technique=technique, mode="simultaneous",
+                   episodes=first - 1 + n, train_start=first, train_episodes=n,
+                   cs=SIM_CS[(task, technique)], seed=seed, replicate=replicate,
+                   hhat=HhatParams(kind=kind), trainer=trainer, study="calibration",
+                   condition=f"{trainer.preset} {technique} train_start={first}")
+
+
+def sim_session(spec: RunSpec) -> dict[str, float]:
+    """A simultaneous run's training episodes: trainer seconds, presses, share of the step cap.
+
+    ``session_seconds`` sums the episodes' ``active_seconds`` (the measure of the fits'
+    sequential sessions); ``cap_share`` is their steps over ``training episodes x cap``.
+    """
+    from tamerbench.engine.loop import run
+
+    rec = run(spec)
+    train = rec["training"].astype(bool)
+    steps = rec["steps"][train]
+    cap = resolve(spec).max_steps
+    return {"session_seconds": float(rec["active_seconds"][train].sum()),
+            "presses": float(rec["presses"][train].sum()),
+            "cap_share": float(steps.sum() / (len(steps) * cap)) if len(steps) else math.nan}
+
+
+SIM_TRAITS = ("session_seconds", "presses", "cap_share")
+
+
+def _meets(task: str, session_seconds: float, cap_share: float) -> bool:
+    """Whether a session matches the paper's (§4.2 gives only the lengths).
+
+    Mountain car: within the fits' tolerance of 8 minutes. Cart pole, whose 15 minutes
+    exceed what 12 episodes at the cap can last: at least CP_SESSION_FLOOR of the cap.
+    """
+    if task == "mountain_car":
+        return abs(session_seconds - SESSION_SECONDS[task]) <= TOLERANCES["session_seconds"]
+    return cap_share >= CP_SESSION_FLOOR
+
+
+def sim_sessions(replicates: int) -> dict[str, Any]:
+    """The presets' sessions in the paper's simultaneous setting (§4.2).
+
+    Mean (SE, n) of :func:`sim_session` per task, preset, technique and training window
+    (replicates 0..n-1), and per task and preset the mean over the paper's four session
+    kinds (2 techniques x 2 windows; its 12 sessions per task were 3 of each), which is what
+    "sessions typically took" describes. Each row says whether it meets :func:`_meets`.
+    """
+    rows: dict[str, Any] = {}
+    overall: dict[str, Any] = {}
+    for task, presets in SIM_PRESETS.items():
+        for preset in presets:
+            kinds = []
+            for technique in SIM_TECHNIQUES:
+                for window in SIM_WINDOWS[task]:
+                    runs = [sim_session(sim_session_spec(task, TrainerParams(preset=preset),
+                                                         technique, r, window))
+                            for r in range(replicates)]
+                    m = {k: _mean_se([r[k] for r in runs]) for k in SIM_TRAITS}
+                    kinds.append(runs)
+                    rows[f"{task} {preset} {technique} {window[0]}"] = {
+                        "task": task, "preset": preset, "technique": technique,
+                        "train_start": window[0], "train_episodes": window[1],
+                        "meets": _meets(task, m["session_seconds"][0], m["cap_share"][0]), **m}
+            mean = {k: float(np.mean([np.mean([r[k] for r in runs]) for runs in kinds]))
+                    for k in SIM_TRAITS}
+            overall[f"{task} {preset}"] = {
+                "task": task, "preset": preset,
+                "meets": _meets(task, mean["session_seconds"], mean["cap_share"]), **mean}
+            print(f"calibrate --sessions: {task} {preset}: typical session "
+                  f"{mean['session_seconds']:.0f} s", file=sys.stderr, flush=True)
+    return {"rows": rows, "overall": overall}
+
+
+def render_sessions(result: dict[str, Any], replicates: int) -> str:
+    """The simultaneous-session check (Markdown) of :func:`sim_sessions`."""
+    windows = "; ".join(
+        f"{task.replace('_', ' ')}: " + " or ".join(
+            f"{n} episodes from episode {first}" for first, n in SIM_WINDOWS[task])
+        for task in SIM_WINDOWS)
+    lines = ["# Trainer sessions in the paper's simultaneous setting", "",
+             f"Made by `tamerbench calibrate --sessions` ({replicates} runs per row, seed "
+             "2012; docs/calibration.md). Simultaneous TAMER+RL as in the paper's "
+             f"experiments (§4.2), trained for {windows}; mountain car with a linear Ĥ, "
+             "cart pole with a k-NN Ĥ; c_s "
+             + ", ".join(f"{tech.replace('_', ' ')} {cs:g} ({t.replace('_', ' ')})"
+                         for (t, tech), cs in SIM_CS.items())
+             + "; eligibility a 0.2. A session is the training episodes' simulated seconds "
+             "(0.2 s a step). The paper: mountain car sessions typically took about 8 "
+             "minutes (met within 2 minutes), cart pole about 15, more than its 12 training "
+             "episodes can last at the 300-step cap (720 s), so cart pole is met at "
+             f"{CP_SESSION_FLOOR:.0%} of the cap or more.", "",
+             "## Per preset: the mean over the paper's four session kinds", "",
+             "| task | preset | session s | presses/s | steps / cap | meets the paper's "
+             "session |", "| --- " * 6 + "|"]
+    for r in result["overall"].values():
+        rate = r["presses"] / r["session_seconds"] if r["session_seconds"] > 0 else 0.0
+        lines.append(f"| {r['task']} | {r['preset']} | {r['session_seconds']:.0f} | "
+                     f"{rate:.2f} | {r['cap_share']:.2f} | {'yes' if r['meets'] else 'no'} |")
+    lines += ["", "## Per session kind (mean (SE) over runs)", "",
+              "| task | preset | technique | training | session s | presses | presses/s | "
+              "steps / cap | meets it alone |", "| --- " * 9 + "|"]
+    for r in result["rows"].values():
+        secs, presses, share = r["session_seconds"], r["presses"], r["cap_share"]
+        rate = presses[0] / secs[0] if secs[0] > 0 else 0.0
+        lines.append(f"| {r['task']} | {r['preset']} | {r['technique']} | "
+                     f"{r['train_episodes']} from {r['train_start']} | {secs[0]:.0f} "
+                     f"({secs[1]:.0f}) | {presses[0]:.0f} | {rate:.2f} | {share[0]:.2f} "
+                     f"({share[1]:.2f}) | {'yes' if r['meets'] else 'no'} |")
+    return "\n".join(lines) + "\n"
+
+
+def write_sessions(out: Path, replicates: int) -> dict[str, Any]:
+    """Measure :func:`sim_sessions`; write ``out/sessions.md`` and ``out/sessions.json``."""
+    import json
+
+    from tamerbench.harness.results import atomic_write
+
+    result = sim_sessions(replicates)
+    out.mkdir(parents=True, exist_ok=True)
+    text = json.dumps(_json_finite({"replicates": replicates, **result}), indent=1,
+                      sort_keys=True, allow_nan=False)
+    atomic_write(out / "sessions.json", lambda fh: fh.write(text.encode()))
+    atomic_write(out / "sessions.md",
+                 lambda fh: fh.write(render_sessions(result, replicates).encode()))
+    return result
 
 
 @dataclass(frozen=True)
@@ -334,6 +492,12 @@ def cli_calibrate(args: Any) -> int:
         return cli_calibrate_log(args)
     directory = Path(args.human_dir) if args.human_dir else HUMAN_DIR
     args.out = args.out or "reports/calibration"
+    if getattr(args, "sessions", False):
+        if args.runs < 2:
+            raise UserError(f"--runs: need at least 2 runs per point, got {args.runs}")
+        write_sessions(Path(args.out), args.runs)
+        print(f"wrote {args.out}/sessions.md")
+        return 0
     try:
         for name in HUMAN_MODELS:
             human_model_path(name, directory)

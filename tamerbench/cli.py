@@ -88,6 +88,8 @@ def _add_calibrate(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--runs", type=int, default=4, help="runs per measured point (default 4)")
     p.add_argument("--human-dir", default=None,
                    help="folder of H1-100.model etc. (default: ../shared/data/knox-mc-hhat)")
+    p.add_argument("--sessions", action="store_true", help="only measure the presets' "
+                   "sessions in the paper's simultaneous setting (sessions.md, sessions.json)")
     p.add_argument("--log", default=None, help="a live session's reward-log.csv: fit a "
                    "trainer to that person instead")
     p.add_argument("--study", default=None,
