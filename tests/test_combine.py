@@ -178,3 +178,26 @@ def test_state_action_blocks_via_offset():
     b = [cb.elig_beta(el, idx, val, k, 1.0, a * RBF.n_state) for a in range(3)]
     assert b[0] == 0.0 and b[2] == 0.0 and b[1] > 0.5
     assert cb.elig_beta(el, idx, val, 0, 1.0) == 0.0  # no active feature
+
+
+@pytest.mark.parametrize("n_actions", [1, 2, 3, 4])
+def test_elig_betas_equal_elig_beta_of_every_action(n_actions):
+    """The one-pass betas are bit for bit each action's own elig_beta (and 0 without features)."""
+    rng = np.random.default_rng(n_actions)
+    el = cb.make_eligibility(n_actions * RBF.n_state)
+    for _ in range(40):
+        idx, val, k = _feats(rng.uniform(-1, 1, 2))
+        cb.elig_train(el, idx, val, k, 0.3, int(rng.integers(n_actions)) * RBF.n_state)
+        cb.elig_decay(el, 0.93)
+    out = np.full(n_actions, np.nan)
+    distinct = 0
+    for point in rng.uniform(-1, 1, (20, 2)):
+        idx, val, k = _feats(point)
+        for cs in (1.0, 200.0):
+            cb.elig_betas(el, idx, val, k, cs, RBF.n_state, n_actions, out)
+            want = [cb.elig_beta(el, idx, val, k, cs, a * RBF.n_state) for a in range(n_actions)]
+            assert list(out) == want
+            distinct += len(set(want)) == n_actions and min(want) > 0.0
+    assert distinct > 5  # the betas differ between actions, none of them 0
+    cb.elig_betas(el, idx, val, 0, 1.0, RBF.n_state, n_actions, out)
+    assert list(out) == [0.0] * n_actions

@@ -176,6 +176,41 @@ def elig_beta(el: Eligibility, idx: np.ndarray, val: np.ndarray, k: int, cs: flo
 
 
 @kernel
+def elig_betas(el: Eligibility, idx: np.ndarray, val: np.ndarray, k: int, cs: float,
+               block: int, n_actions: int, out: np.ndarray) -> None:
+    """Write :func:`elig_beta` of every action ``a`` (module offset ``a * block``) into ``out``.
+
+    Two or three actions share one pass over the features and one sum of f_n; every sum
+    runs in :func:`elig_beta`'s order, so each beta is the same as its own call gives.
+    """
+    if not 2 <= n_actions <= 3:
+        for a in range(n_actions):
+            out[a] = elig_beta(el, idx, val, k, cs, a * block)
+        return
+    three = n_actions == 3  # loop-invariant: the compiler makes one loop per case
+    o1, o2 = unsigned(block), unsigned(2 * block)
+    raw = el.raw
+    n0 = n1 = n2 = den = 0.0
+    for j in range(k):
+        f = val[j]
+        i = unsigned(idx[j])  # unsigned: no check for negative indices
+        n0 += raw[i] * f
+        n1 += raw[o1 + i] * f
+        if three:
+            n2 += raw[o2 + i] * f
+        den += f
+    if den <= 0.0:
+        for a in range(n_actions):
+            out[a] = 0.0
+        return
+    s = el.scale[0]
+    out[0] = cs * min(1.0, max(0.0, s * n0 / den))
+    out[1] = cs * min(1.0, max(0.0, s * n1 / den))
+    if three:
+        out[2] = cs * min(1.0, max(0.0, s * n2 / den))
+
+
+@kernel
 def elig_train(el: Eligibility, idx: np.ndarray, val: np.ndarray, k: int, a: float,
                offset: int = 0) -> None:
     """Trained step: e_i <- min(1, e_i + a * f_n,i) on the active features (f_n as above)."""

@@ -306,8 +306,8 @@ def _eligibility_betas(cfg: LoopConfig, inf: Influence, wk: Work) -> None:
         # offset 0 as a run-time int: a literal 0 would compile elig_beta a second time
         wk.betas[:] = combine.elig_beta(inf.elig, eidx, evl, ek, cfg.cs, 0 * inf.rbf_e.block)
         return
-    for a in range(cfg.n_actions):
-        wk.betas[a] = combine.elig_beta(inf.elig, eidx, evl, ek, cfg.cs, a * inf.rbf_e.block)
+    combine.elig_betas(inf.elig, eidx, evl, ek, cfg.cs, inf.rbf_e.block, cfg.n_actions,
+                       wk.betas)
 
 
 @kernel(inline="always")
