@@ -130,6 +130,29 @@ def test_each_writes_the_reports_before_a_folder_that_fails(tmp_path, monkeypatc
         (tmp_path / "alone" / "report.md").read_bytes()
 
 
+def test_each_writes_the_report_before_one_whose_statistics_fail(tmp_path, monkeypatch) -> None:
+    """The next report's statistics run before the report before is written; if they fail,
+    that report is still written, and the error is the command's."""
+    a = write_results(tmp_path / "a", synth(betas=(1.0,), runs=3, episodes=12), MANIFEST)
+    other = synth(betas=(2.0,), runs=3, episodes=12, seed=1).assign(study="synth2")
+    b = write_results(tmp_path / "b", other, MANIFEST)
+    manifest = json.loads((b / "manifest.json").read_text())
+    (b / "manifest.json").write_text(json.dumps(dict(manifest, study="synth2")))
+    start = render._start
+
+    def failing(episodes, manifest, *args, **kwargs):  # noqa: ANN001, ANN202
+        if manifest.get("study") == "synth2":
+            raise RuntimeError("statistics failed")
+        return start(episodes, manifest, *args, **kwargs)
+
+    monkeypatch.setattr(render, "_start", failing)
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(RuntimeError, match="statistics failed"):
+        cli.main(["report", str(a), str(b), "--each", "--out", "each"])
+    assert (tmp_path / "each" / "synth" / "report.html").is_file()
+    assert not (tmp_path / "each" / "synth2").exists()
+
+
 def _square(side: float):  # noqa: ANN202 - a matplotlib Figure
     from tamerbench.report import figures
 

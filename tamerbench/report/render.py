@@ -964,8 +964,9 @@ def cli_report(args: argparse.Namespace) -> int:
     Several folders make one combined report (``--out`` required), or with ``--each`` one
     report per folder, ``<out>/<study>/`` (``out`` defaults to ``reports``), written by one
     process: the package is imported once for all of them, one figure worker draws for
-    all of them, and each report's files are written after the next folder is loaded, so
-    the load runs while the worker finishes the figures of the report before.
+    all of them, and each report's files are written after the next folder is loaded and
+    its statistics computed, so both run while the worker finishes the figures of the
+    report before.
     """
     folders = args.results_dir if isinstance(args.results_dir, list) else [args.results_dir]
     _system_allocator()
@@ -983,16 +984,17 @@ def cli_report(args: argparse.Namespace) -> int:
         for group, out, root in jobs:
             try:
                 got = read_folders(group, getattr(args, "skip_bad", False), lean=True)
+                manifest = got.manifests if len(got.manifests) > 1 else got.manifests[0]
+                out = out or root / str(got.manifests[0].get("study", Path(group[0]).name))
+                doc = _start(got.frame, manifest, painter, band=getattr(args, "band", "ci"),
+                             warnings=got.warnings, constants=got.constants, order=got.order)
+                warns = got.warnings
+                del got
             finally:
-                if pending is not None:  # the report before, written whatever this load does
+                if pending is not None:  # the report before, written whatever this one does
                     _written(*pending)
                     pending = None
-            manifest = got.manifests if len(got.manifests) > 1 else got.manifests[0]
-            out = out or root / str(got.manifests[0].get("study", Path(group[0]).name))
-            doc = _start(got.frame, manifest, painter, band=getattr(args, "band", "ci"),
-                         warnings=got.warnings, constants=got.constants, order=got.order)
-            pending = (doc, manifest, out, got.warnings)
-            del got
+            pending = (doc, manifest, out, warns)
         if pending is not None:
             _written(*pending)
     finally:
