@@ -151,7 +151,8 @@ class KnnModel(NamedTuple):
     distance to the next query bounds that query's k-th nearest distance from above (they
     are k samples), so from the first sample on, the search rejects every sample and
     subtree beyond it. Consecutive states of a run lie close together, so the bound is
-    tight and most of the search is skipped; the neighbours found are the same.
+    often close and the search offers fewer samples (7-18 % less time per query on a run's
+    own states, docs/engine.md); the neighbours found are the same.
 
     Attributes:
         points: (n_actions, capacity, dim) normalised sample states.
