@@ -134,7 +134,8 @@ def rbf_active(rbf: RBF, state: np.ndarray, idx: np.ndarray, val: np.ndarray) ->
     ``cutoff`` (the later factors are at most 1, so no dropped product could recover).
     """
     dim = state.shape[0]
-    count = 1
+    # 1 as a run-time int: a literal 1 would compile _expand a second time (docs/engine.md)
+    count = 1 + 0 * dim
     for i in range(dim):
         a, size = _dim_window(rbf, i, state[i])
         # ping-pong so that the last dimension writes into the caller's buffers

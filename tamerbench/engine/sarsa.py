@@ -220,7 +220,7 @@ def argmax_ties(values: np.ndarray, prev_action: int, knox_ties: bool,
     for a in range(1, n):
         if values[a] > best:
             best = values[a]
-    n_best = 0
+    n_best = 0 * n  # 0 as a run-time int: a literal would compile draw_int a second time
     for a in range(n):
         if values[a] == best:
             n_best += 1

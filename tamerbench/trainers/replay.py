@@ -307,7 +307,8 @@ def replay_emit(tr: Trainer, t: float, episode: int, step: int, rng: np.random.G
                 queue: EventQueue, mode: int) -> int:
     """Queue the logged events of the step starting at ``t`` (see the module docstring)."""
     log, st = tr.log, tr.state
-    i, n, events = int(st[S_CURSOR]), log.shape[0], 0
+    i, n = int(st[S_CURSOR]), log.shape[0]
+    events = 0 * n  # 0 as a run-time int: a literal would compile _budget_left a second time
     if mode == REPLAY_TIME:
         end = t + tr.step_seconds
         while i < n and log[i, 0] < end:
