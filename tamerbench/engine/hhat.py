@@ -151,7 +151,7 @@ class KnnModel(NamedTuple):
     distance to the next query bounds that query's k-th nearest distance from above (they
     are k samples), so from the first sample on, the search rejects every sample and
     subtree beyond it. Consecutive states of a run lie close together, so the bound is
-    often close and the search offers fewer samples (7-18 % less time per query on a run's
+    often close and the search offers fewer samples (7-17 % less time per query on a run's
     own states, docs/engine.md); the neighbours found are the same.
 
     Attributes:
