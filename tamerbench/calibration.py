@@ -47,6 +47,8 @@ SESSION_SECONDS = {"mountain_car": 8 * 60.0, "cart_pole": 15 * 60.0}
 """The paper's session lengths (about 8 and 15 minutes; §4.2)."""
 SESSION_EPISODES = {"mountain_car": 16, "cart_pole": 12}
 """The paper's training episodes per session."""
+SESSION_HHAT = {"mountain_car": "linear", "cart_pole": "knn"}
+"""The Ĥ a session trains: the human models' linear form, the paper's cart-pole k-NN (§3)."""
 
 
 def human_model_path(name: str, directory: Path = HUMAN_DIR) -> Path:
@@ -127,11 +129,10 @@ def session_spec(task: str, trainer: TrainerParams, replicate: int, episodes: in
 
     Mountain car trains a linear Ĥ (the human models' form), cart pole a k-NN Ĥ (§4.2).
     """
-    kind = "linear" if task == "mountain_car" else "knn"
     return RunSpec(task=task, technique="tamer", mode="sequential", episodes=episodes,
                    train_episodes=SESSION_EPISODES[task], seed=seed, replicate=replicate,
-                   hhat=HhatParams(kind=kind), trainer=trainer, study="calibration",
-                   condition=trainer.preset)
+                   hhat=HhatParams(kind=SESSION_HHAT[task]), trainer=trainer,
+                   study="calibration", condition=trainer.preset)
 
 
 SIM_CS = {("mountain_car", "action_biasing"): 100.0, ("mountain_car", "control_sharing"): 2.0,
@@ -161,11 +162,11 @@ def sim_session_spec(task: str, trainer: TrainerParams, technique: str, replicat
     The run stops at the window's end: a run's episodes do not depend on how many follow.
     """
     first, n = window or SIM_WINDOWS[task][0]
-    kind = "linear" if task == "mountain_car" else "knn"
     return RunSpec(task=task, technique=technique, mode="simultaneous",
                    episodes=first - 1 + n, train_start=first, train_episodes=n,
                    cs=SIM_CS[(task, technique)], seed=seed, replicate=replicate,
-                   hhat=HhatParams(kind=kind), trainer=trainer, study="calibration",
+                   hhat=HhatParams(kind=SESSION_HHAT[task]), trainer=trainer,
+                   study="calibration",
                    condition=f"{trainer.preset} {technique} train_start={first}")
 
 
@@ -212,20 +213,19 @@ def sim_sessions(replicates: int) -> dict[str, Any]:
     overall: dict[str, Any] = {}
     for task, presets in SIM_PRESETS.items():
         for preset in presets:
-            kinds = []
+            kinds = []  # each kind's mean traits
             for technique in SIM_TECHNIQUES:
                 for window in SIM_WINDOWS[task]:
                     runs = [sim_session(sim_session_spec(task, TrainerParams(preset=preset),
                                                          technique, r, window))
                             for r in range(replicates)]
                     m = {k: _mean_se([r[k] for r in runs]) for k in SIM_TRAITS}
-                    kinds.append(runs)
+                    kinds.append(m)
                     rows[f"{task} {preset} {technique} {window[0]}"] = {
                         "task": task, "preset": preset, "technique": technique,
                         "train_start": window[0], "train_episodes": window[1],
                         "meets": _meets(task, m["session_seconds"][0], m["cap_share"][0]), **m}
-            mean = {k: float(np.mean([np.mean([r[k] for r in runs]) for runs in kinds]))
-                    for k in SIM_TRAITS}
+            mean = {k: float(np.mean([m[k][0] for m in kinds])) for k in SIM_TRAITS}
             overall[f"{task} {preset}"] = {
                 "task": task, "preset": preset,
                 "meets": _meets(task, mean["session_seconds"], mean["cap_share"]), **mean}
@@ -264,10 +264,9 @@ def render_sessions(result: dict[str, Any], replicates: int) -> str:
               "steps / cap | meets it alone |", "| --- " * 9 + "|"]
     for r in result["rows"].values():
         secs, presses, share = r["session_seconds"], r["presses"], r["cap_share"]
-        rate = presses[0] / secs[0] if secs[0] > 0 else 0.0
         lines.append(f"| {r['task']} | {r['preset']} | {r['technique']} | "
                      f"{r['train_episodes']} from {r['train_start']} | {secs[0]:.0f} "
-                     f"({secs[1]:.0f}) | {presses[0]:.0f} | {rate:.2f} | {share[0]:.2f} "
+                     f"({secs[1]:.0f}) | {presses[0]:.0f} | {press_rate(r):.2f} | {share[0]:.2f} "
                      f"({share[1]:.2f}) | {'yes' if r['meets'] else 'no'} |")
     return "\n".join(lines) + "\n"
 
@@ -492,9 +491,9 @@ def cli_calibrate(args: Any) -> int:
         return cli_calibrate_log(args)
     directory = Path(args.human_dir) if args.human_dir else HUMAN_DIR
     args.out = args.out or "reports/calibration"
+    if args.runs < 2:
+        raise UserError(f"--runs: need at least 2 runs per point, got {args.runs}")
     if getattr(args, "sessions", False):
-        if args.runs < 2:
-            raise UserError(f"--runs: need at least 2 runs per point, got {args.runs}")
         write_sessions(Path(args.out), args.runs)
         print(f"wrote {args.out}/sessions.md")
         return 0
@@ -503,8 +502,6 @@ def cli_calibrate(args: Any) -> int:
             human_model_path(name, directory)
     except FileNotFoundError as exc:
         raise UserError(str(exc)) from None
-    if args.runs < 2:
-        raise UserError(f"--runs: need at least 2 runs per point, got {args.runs}")
     summary = calibrate(Path(args.out), args.runs, directory)
     print(f"wrote {args.out}/report.md ({summary['seconds']:.0f} s)")
     return 0
