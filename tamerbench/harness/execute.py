@@ -93,10 +93,10 @@ def run_batch(specs: Sequence[RunSpec], run_fn: RunFn | None = None,
     for run_id, spec in zip(ids, specs, strict=True):
         try:
             arrays = {k: np.asarray(v) for k, v in fn(spec).items()}
-            results.check_arrays(arrays)
-            out.append((run_id, arrays, None))
         except Exception:
             out.append((run_id, None, traceback.format_exc()))
+            continue
+        out.append(_checked((run_id, arrays, None)))
     return out
 
 
@@ -192,12 +192,16 @@ def _run_serial(items: list[Item], sink: _Sink, child: serial.Child,
 
 
 def _checked(outcome: Outcome) -> Outcome:
-    """The child's outcome, or a failed run if its arrays fail ``results.check_arrays``."""
+    """``outcome``, or a failed run if its arrays fail ``results.check_arrays``.
+
+    The one check of a run's arrays: in a Ray worker (:func:`run_batch`) and, for the
+    serial child, which does not import the results store, in the driver.
+    """
     run_id, arrays, error = outcome
     if error is None and arrays is not None:
         try:
             results.check_arrays(arrays)
-        except ValueError:
+        except Exception:
             return run_id, None, traceback.format_exc()
     return outcome
 
