@@ -5,9 +5,9 @@
 For each condition (default: every condition with a k-NN Ĥ but SARSA-only), steps
 replicate R of the run through the stepping API to collect the states it visits, then
 times ``knn_predict`` of the run's final model over the last N of those states (best of 5
-passes): with the warm start
-(each action's last neighbours bound the next search, as in a run) and cold (the warm
-start cleared before every query, the search without it). It also times the whole run
+passes) three ways: cold (the warm start cleared before every query: the tree search
+without a bound), warm through the tree alone (``scan_ratio = 0``), and as a run queries
+(warm, scanning the samples while ``hhat.SCAN_RATIO`` allows). It also times the whole run
 (``tamerbench.run.run``, best of 3) for its microseconds per env step. See docs/engine.md,
 "Where a cart-pole step goes".
 """
@@ -72,7 +72,8 @@ def main() -> None:
     specs = [s for s in load_study(args.study).condition_specs
              if s.hhat.kind == "knn" and s.technique != "sarsa"
              and (not args.conditions or s.condition in args.conditions)]
-    print("condition | samples per action | k | query µs cold | warm | run µs/step")
+    print("condition | samples per action | k | query µs cold | warm tree | warm scan | "
+          "run µs/step")
     for spec in specs:
         spec = replace(spec, replicate=args.replicate)
         states, engine = _states(spec)
@@ -80,13 +81,15 @@ def main() -> None:
         qs = np.ascontiguousarray(states[-args.states:])
         out = np.zeros(m.count.shape[0])
         cold, v_cold = _best(_queries, m, qs, out, True)
+        tree, v_tree = _best(_queries, m._replace(scan_ratio=0), qs, out, False)
         warm, v_warm = _best(_queries, m, qs, out, False)
-        assert v_cold == v_warm, "warm and cold searches disagree"
+        assert v_cold == v_tree == v_warm, "the searches disagree"
         whole, rec = _best(run, spec, reps=3)
         per_step = whole / float(rec["steps"].sum()) * 1e6
         n = [int(c) for c in m.count]
-        print(f"{spec.condition} | {n} | {hhat.knn_k(min(n))} | {cold / len(qs) * 1e6:.2f} | "
-              f"{warm / len(qs) * 1e6:.2f} | {per_step:.2f}", flush=True)
+        us = [f"{t / len(qs) * 1e6:.2f}" for t in (cold, tree, warm)]
+        print(f"{spec.condition} | {n} | {hhat.knn_k(min(n))} | {' | '.join(us)} | "
+              f"{per_step:.2f}", flush=True)
 
 
 if __name__ == "__main__":

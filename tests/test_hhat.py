@@ -69,15 +69,21 @@ def check_against_brute(model, per, queries):
 # ------------------------------------------------------------------ k-NN
 
 
+SEARCHES = pytest.mark.parametrize("scan_ratio", [0, hhat.SCAN_RATIO], ids=["tree", "scan"])
+"""Both searches: the tree alone (``scan_ratio = 0``) and the default, which scans warm queries."""
+
+
+@SEARCHES
 @pytest.mark.parametrize("dim", [2, 4])
 @pytest.mark.parametrize("n", [0, 1, 5, 100, 3000])
-def test_knn_matches_brute_force(dim, n):
+def test_knn_matches_brute_force(dim, n, scan_ratio):
     rng = np.random.default_rng(1000 * dim + n)
     low, high = rng.uniform(-3, -1, dim), rng.uniform(1, 3, dim)
     centre, spread = rng.uniform(low / 2, high / 2), (high - low) / 8
     states = centre + spread * rng.standard_normal((n, dim))
     actions = rng.integers(0, 2, n)
-    model = hhat.make_knn(2, low, high, capacity=n, leaf_size=8, min_tail=8)
+    model = hhat.make_knn(2, low, high, capacity=n, leaf_size=8, min_tail=8,
+                          scan_ratio=scan_ratio)
     per = fill(model, states, actions, rng.standard_normal(n))
     inside = states[rng.integers(0, n, 15)] + 0.1 * spread * rng.standard_normal((15, dim)) \
         if n else np.zeros((0, dim))
@@ -87,13 +93,15 @@ def test_knn_matches_brute_force(dim, n):
         assert model.n_tree.min() > 0, "the tree path was not exercised"
 
 
+@SEARCHES
 @pytest.mark.parametrize("k", [1, 3, 50])
-def test_knn_with_a_fixed_k_matches_brute_force(k):
+def test_knn_with_a_fixed_k_matches_brute_force(k, scan_ratio):
     """``hhat.k``: a fixed number of neighbours (capped at the samples), tree and tail."""
     rng = np.random.default_rng(7 + k)
     low, high = np.array([-1.2, -0.07]), np.array([0.6, 0.07])
     for n in (0, 2, 40, 600):
-        model = hhat.make_knn(2, low, high, capacity=n, leaf_size=8, min_tail=8, k=k)
+        model = hhat.make_knn(2, low, high, capacity=n, leaf_size=8, min_tail=8, k=k,
+                              scan_ratio=scan_ratio)
         states = low + (high - low) * rng.random((n, 2))
         per = fill(model, states, rng.integers(0, 2, n), rng.standard_normal(n))
         check_against_brute(model, per, low + (high - low) * rng.random((10, 2)))
@@ -109,20 +117,25 @@ lattice = st.lists(st.tuples(st.integers(0, 4), st.integers(0, 4), st.integers(0
 @given(samples=lattice, queries=st.lists(st.tuples(st.integers(-2, 6), st.integers(-2, 6)),
                                          min_size=1, max_size=5))
 def test_knn_ties_broken_by_insertion_order(samples, queries):
-    """Many equal distances (states on a coarse lattice, duplicates): the earlier sample wins."""
-    model = hhat.make_knn(2, [0.0, 0.0], [1.0, 1.0], capacity=120, leaf_size=2, min_tail=1)
-    states = [np.array([x, y]) / 4.0 for x, y, _, _ in samples]
-    per = fill(model, states, [a for *_, a, _ in samples], [y / 2 for *_, y in samples])
-    check_against_brute(model, per, [np.array(q) / 4.0 for q in queries])
+    """Many equal distances (states on a coarse lattice, duplicates): the earlier sample
+    wins, in the tree and in the scan."""
+    for scan_ratio in (0, hhat.SCAN_RATIO):
+        model = hhat.make_knn(2, [0.0, 0.0], [1.0, 1.0], capacity=120, leaf_size=2,
+                              min_tail=1, scan_ratio=scan_ratio)
+        states = [np.array([x, y]) / 4.0 for x, y, _, _ in samples]
+        per = fill(model, states, [a for *_, a, _ in samples], [y / 2 for *_, y in samples])
+        check_against_brute(model, per, [np.array(q) / 4.0 for q in queries])
 
 
-def test_knn_warm_start_along_a_trajectory_matches_brute_force():
+@SEARCHES
+def test_knn_warm_start_along_a_trajectory_matches_brute_force(scan_ratio):
     """Queries a small step apart, samples added between them (k grows), a NaN query: the
     warm start (the last query's neighbours bound the next search) finds the same k."""
     rng = np.random.default_rng(7)
     low, high = -np.ones(4), np.ones(4)
     walk = np.cumsum(rng.normal(0, 0.03, (900, 4)), axis=0)
-    model = hhat.make_knn(2, low, high, capacity=900, leaf_size=8, min_tail=8)
+    model = hhat.make_knn(2, low, high, capacity=900, leaf_size=8, min_tail=8,
+                          scan_ratio=scan_ratio)
     per = fill(model, walk[:400], rng.integers(0, 2, 400), rng.normal(size=400))
     queries = walk[100:160] + rng.normal(0, 0.005, (60, 4))
     check_against_brute(model, per, queries)

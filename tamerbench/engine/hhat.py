@@ -130,6 +130,13 @@ def _one_line(exc: Exception) -> str:
 
 # ----------------------------------------------------------------------------- k-NN
 
+SCAN_RATIO = 64
+"""A warm k-NN search scans all N samples of an action when N <= SCAN_RATIO * (k + 8).
+
+Measured on synthetic 4-D trajectories (docs/engine.md, "The k-NN Ĥ's share"): the scan
+costs about N, the tree about k log N, and they cross near N = 600 for k = 1 and
+N = 3,000-4,000 for k = sqrt(N)."""
+
 
 class KnnModel(NamedTuple):
     """Per-action k-NN samples with an exact accelerated search (plain arrays).
@@ -146,6 +153,15 @@ class KnnModel(NamedTuple):
     cost stay O(sqrt(N)) per step. Results equal brute force exactly: distances are
     squared Euclidean, summed in dimension order; ties in distance go to the earlier
     sample; a subtree is skipped only if its lower bound is strictly above the k-th best.
+
+    Scan: when the warm start below gives a bound and the action has at most
+    ``scan_ratio * (k + 8)`` samples, the search skips the tree. It computes every sample's distance
+    one dimension at a time (a loop over the samples that the compiler vectorises; each
+    distance is still summed in dimension order), keeps the samples within the bound in
+    insertion order, and finds the k-th smallest of their distances by selection; the
+    neighbours are the samples below it and, of those at it, the earliest. That is the
+    same set as the tree's, and on the few hundred to few thousand samples of a cart-pole
+    run it is found in about half the time (docs/engine.md, "The k-NN Ĥ's share").
 
     Warm start: each action remembers the k neighbours of its last query. Their largest
     distance to the next query bounds that query's k-th nearest distance from above (they
@@ -175,6 +191,12 @@ class KnnModel(NamedTuple):
         k: Neighbours per query (0: max(1, floor(sqrt(count)))); never more than the samples.
         last: (n_actions, k_max) the last query's neighbours per action (warm start).
         n_last: (n_actions,) how many of ``last`` are set (0: none yet).
+        cols: (n_actions, dim, capacity) the sample states again, one row per dimension
+            (the scan's layout).
+        dist: Work area: (capacity,) the scan's squared distances.
+        cand: Work area: (capacity,) the scan's samples within the bound.
+        work: Work area: (capacity,) their distances, reordered by the selection.
+        scan_ratio: The search scans up to ``scan_ratio * (k + 8)`` samples (0: never).
     """
 
     points: np.ndarray
@@ -197,14 +219,22 @@ class KnnModel(NamedTuple):
     k: int
     last: np.ndarray
     n_last: np.ndarray
+    cols: np.ndarray
+    dist: np.ndarray
+    cand: np.ndarray
+    work: np.ndarray
+    scan_ratio: int
 
 
 def make_knn(n_actions: int, low: np.ndarray, high: np.ndarray, capacity: int,
-             leaf_size: int = 16, min_tail: int = 32, k: int = 0) -> KnnModel:
+             leaf_size: int = 16, min_tail: int = 32, k: int = 0,
+             scan_ratio: int = SCAN_RATIO) -> KnnModel:
     """An empty k-NN H-hat for states within ``[low, high]`` and ``capacity`` samples per action.
 
     ``capacity = 0`` gives a valid empty model (it predicts 0.0), for runs that do not use one.
     ``k`` is the number of neighbours (0: max(1, floor(sqrt(N))) of the N samples).
+    A warm search scans the samples instead of using the tree while there are at most
+    ``scan_ratio * (k + 8)`` of them (0: always the tree); the neighbours are the same.
     """
     if k < 0:
         raise ValueError(f"k-NN k must be >= 0 (0: floor(sqrt(N))), got {k}")
@@ -230,10 +260,13 @@ def make_knn(n_actions: int, low: np.ndarray, high: np.ndarray, capacity: int,
                     box_lo=np.zeros((n_actions, n_nodes, dim)),
                     box_hi=np.zeros((n_actions, n_nodes, dim)),
                     low=low, high=high, leaf_size=int(leaf_size), min_tail=int(min_tail),
-                    heap_d=np.zeros(k_max), heap_i=np.zeros(k_max, np.int64),
+                    heap_d=np.zeros(k_max), heap_i=np.zeros(k_max + 1, np.int64),
                     stack=np.zeros((depth + 3, 3), np.int64), query=np.zeros(dim), k=int(k),
                     last=np.zeros((n_actions, k_max), np.int64),
-                    n_last=np.zeros(n_actions, np.int64))
+                    n_last=np.zeros(n_actions, np.int64),
+                    cols=np.zeros((n_actions, dim, capacity)), dist=np.zeros(capacity),
+                    cand=np.zeros(capacity, np.int64), work=np.zeros(capacity),
+                    scan_ratio=int(scan_ratio))
 
 
 @kernel
@@ -255,6 +288,7 @@ def knn_add(m: KnnModel, action: int, state: np.ndarray, label: float) -> None:
         raise ValueError("k-NN H-hat is full: raise the capacity given to make_knn")
     for d in range(state.shape[0]):
         m.points[action, n, d] = (state[d] - m.low[d]) / (m.high[d] - m.low[d])
+        m.cols[action, d, n] = m.points[action, n, d]
     m.labels[action, n] = label
     m.count[action] = n + 1
     if n + 1 - m.n_tree[action] > max(m.min_tail, 2 * knn_k(n + 1)):
@@ -361,12 +395,87 @@ def _search(m: KnnModel, a: int) -> int:
         return 0
     k = knn_k(n) if m.k <= 0 else min(m.k, n)
     b0 = _warm_bound(m.points[a], m.last[a], m.n_last[a], k, m.query)
+    if b0 < np.inf and n <= m.scan_ratio * (k + 8):
+        return _scan_all(m.cols[a], n, k, m.query, b0, m.dist, m.cand, m.work, m.heap_i)
     size = _scan_tail(m.points[a], m.n_tree[a], n, m.query, m.heap_d, m.heap_i, 0 * k, k, b0)
     if m.n_tree[a] > 0:
         size = _tree_search(m.points[a], m.order[a], m.split_dim[a], m.split_val[a],
                             m.box_lo[a], m.box_hi[a], m.n_tree[a], m.leaf_size, m.query,
                             m.heap_d, m.heap_i, m.stack, size, k, b0)
     return size
+
+
+@kernel
+def _scan_all(cols: np.ndarray, n: int, k: int, q: np.ndarray, b0: float, dist: np.ndarray,
+              cand: np.ndarray, work: np.ndarray, out: np.ndarray) -> int:
+    """Write the k nearest of the ``n`` samples to ``q`` into ``out[:k]``, ascending; return k.
+
+    ``b0`` must be finite and no smaller than the k-th nearest squared distance (the warm
+    bound: at least k samples lie within it). ``cols`` holds the samples one row per
+    dimension. Each distance is summed in dimension order, as :func:`_dist2` sums it.
+    """
+    q0 = q[0]
+    for i in range(n):
+        diff = cols[0, i] - q0
+        dist[i] = diff * diff
+    for d in range(1, q.shape[0]):
+        qd = q[d]
+        for i in range(n):
+            diff = cols[d, i] - qd
+            dist[i] += diff * diff
+    c = 0 * n  # not a literal 0, which would specialise _kth_smallest once more
+    for i in range(n):  # branch-free: the index is always written, kept if within b0
+        cand[c] = i
+        c += dist[i] <= b0
+    for j in range(c):
+        work[j] = dist[cand[unsigned(j)]]
+    t = _kth_smallest(work, c, k)
+    less = 0
+    for j in range(c):
+        less += work[j] < t
+    ties = k - less  # of the samples at distance t, the earliest ``ties`` are neighbours
+    size = 0
+    for j in range(c):
+        i = cand[j]
+        x = dist[unsigned(i)]
+        keep = (x < t) | ((x == t) & (ties > 0))
+        ties -= keep & (x == t)
+        out[size] = i  # out has k + 1 places: the write past the k-th is never kept
+        size += keep
+    return size
+
+
+@kernel
+def _kth_smallest(v: np.ndarray, c: int, k: int) -> float:
+    """The k-th smallest (from 1) of ``v[:c]``, which it reorders: quickselect, median of three.
+
+    Each pass splits the range branch-free (a swap on every element, the boundary moved by
+    the comparison) into below, equal to and above the pivot.
+    """
+    lo, hi = 0, c
+    kk = k - 1
+    while hi - lo > 1:
+        a, b, e = v[lo], v[(lo + hi) // 2], v[hi - 1]
+        p = max(min(a, b), min(max(a, b), e))
+        below = lo
+        for i in range(lo, hi):
+            x = v[i]
+            v[i] = v[below]
+            v[below] = x
+            below += x < p
+        if kk < below:
+            hi = below
+            continue
+        upto = below
+        for i in range(below, hi):
+            x = v[i]
+            v[i] = v[upto]
+            v[upto] = x
+            upto += x == p
+        if kk < upto:
+            return p
+        lo = upto
+    return v[kk]
 
 
 @kernel
