@@ -81,3 +81,25 @@ def test_no_text_file_points_outside_the_repository() -> None:
                 bad.append(f"{path.relative_to(REPO)}:{line_no}: {offence}")
     assert not bad, ("files point outside the repository (state the fact in docs/ instead; "
                      f"only {ALLOWED_SHARED} may be named):\n" + "\n".join(bad))
+
+
+MACHINE_PATH_RE = re.compile(r"(?<![\w.~/-])/(?:tmp|home|root|work|Users|var|opt|mnt)/")
+"""An absolute path into a machine's own folders (``/tmp/ray/session_...``, a home folder)."""
+
+
+def test_committed_reports_name_no_machine_paths() -> None:
+    """Generated reports travel with the repository: their provenance names no folder of
+    the machine that made them (a Ray session folder is kept by its name only)."""
+    assert MACHINE_PATH_RE.search("| /tmp/ray/session_2026-12-16_19-06-36 |")
+    assert not MACHINE_PATH_RE.search("| session_2026-12-16_19-06-36 | 12 runs/s |")
+    try:
+        tracked = subprocess.run(["git", "ls-files", "reports"], cwd=REPO, capture_output=True,
+                                 text=True, check=True).stdout.splitlines()
+    except (OSError, subprocess.CalledProcessError):
+        tracked = [p.relative_to(REPO).as_posix() for p in (REPO / "reports").rglob("*")]
+    reports = [REPO / rel for rel in tracked if Path(rel).suffix in {".md", ".html", ".json"}]
+    assert any(p.name == "report.md" for p in reports)
+    bad = [f"{p.relative_to(REPO)}: {m.group(0)}..." for p in reports if p.is_file()
+           for m in [MACHINE_PATH_RE.search(p.read_text(encoding="utf-8", errors="replace"))]
+           if m]
+    assert not bad, "committed reports name this machine's folders:\n" + "\n".join(bad)
