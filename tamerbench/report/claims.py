@@ -339,21 +339,47 @@ def prior_learning(episodes: pd.DataFrame, runs: pd.DataFrame | None = None) -> 
     minus from-start. ``episodes``: the episode frame of one study; ``runs``: its run frame
     with the parameter columns (computed when omitted). One row per pair.
     """
-    sim = episodes[episodes["mode"] == "simultaneous"]
+    sim = simultaneous_rows(episodes)
     if sim.empty:
         return pd.DataFrame()
     if runs is None:
         runs = stats.per_run_metrics(sim, columns=parameter_columns(sim))
     by_cond = runs.drop_duplicates("condition").set_index("condition")
+    pairs = prior_pairs(runs)
+    parts = by_condition(sim, {c for pair in pairs for c in pair})
     rows = []
-    for first, later in prior_pairs(runs):
+    for first, later in pairs:
         n = int(by_cond.loc[later, "train_start"]) - 1
-        rows.append(_prior_row(by_cond.loc[later], sim, first, later, n))
+        rows.append(_prior_row(by_cond.loc[later], parts[first], parts[later], first, later, n))
     return pd.DataFrame(rows)
 
 
-def _prior_row(cond: pd.Series, sim: pd.DataFrame, first: str, later: str, n: int) -> dict:
-    a_ep, b_ep = sim[sim["condition"] == first], sim[sim["condition"] == later]
+def simultaneous_rows(episodes: pd.DataFrame) -> pd.DataFrame:
+    """The simultaneous rows of an episode frame (the frame itself when all are)."""
+    mask = episodes["mode"] == "simultaneous"
+    return episodes if mask.all() else episodes[mask]
+
+
+WINDOW_COLUMNS = ["episode", "reward", "run_id", "replicate"]
+"""The episode columns the Fig. 7 windows read (:func:`_window_means`, ``findings``)."""
+
+
+def by_condition(frame: pd.DataFrame, conditions: set[str]) -> dict[str, pd.DataFrame]:
+    """The :data:`WINDOW_COLUMNS` of each of ``conditions``' rows (in frame order), in one pass.
+
+    The same rows as ``frame[frame["condition"] == c]`` for each, without a mask of the
+    whole frame per condition (a population report pairs dozens of conditions).
+    """
+    sub = frame[["condition", *WINDOW_COLUMNS]]
+    keep = sub["condition"].isin(conditions)
+    if not keep.all():
+        sub = sub[keep]
+    return {str(c): g for c, g in sub.groupby("condition", sort=False, observed=True)}
+
+
+def _prior_row(cond: pd.Series, a_ep: pd.DataFrame, b_ep: pd.DataFrame, first: str,
+               later: str, n: int) -> dict:
+    """One Fig. 7 row: ``a_ep`` the episodes of ``first`` (from start), ``b_ep`` of ``later``."""
     m = int(min(a_ep["episode"].max(), b_ep["episode"].max()))
     a = _window_means(a_ep, 1, m - n)
     b = _window_means(b_ep, n + 1, m)

@@ -487,9 +487,10 @@ def prior_rows(scope: Scope, episodes: pd.DataFrame | None, alpha: float
         return [{**head, "missing": f"simultaneous conditions trained from episode 1 and "
                  f"later, one technique and trainer, on {scope.task} ({scope.study})"}]
     rows = []
+    parts = claims.by_condition(ep, set(pairs["from start"]) | set(pairs["after prior learning"]))
     for p in pairs.itertuples(index=False):
-        start = _windows(ep, p[pairs.columns.get_loc("from start")], True, int(p.window))
-        later = _windows(ep, p[pairs.columns.get_loc("after prior learning")], False,
+        start = _windows(parts[p[pairs.columns.get_loc("from start")]], True, int(p.window))
+        later = _windows(parts[p[pairs.columns.get_loc("after prior learning")]], False,
                          int(p.window))
         res = compare(later["reward"], start["reward"], "greater", alpha,
                       later["replicate"], start["replicate"])
@@ -501,9 +502,11 @@ def prior_rows(scope: Scope, episodes: pd.DataFrame | None, alpha: float
     return rows
 
 
-def _windows(ep: pd.DataFrame, condition: str, first: bool, window: int) -> pd.DataFrame:
-    """Per run of ``condition``: mean reward over its first (or last) ``window`` episodes."""
-    c = ep[ep["condition"] == condition]
+def _windows(c: pd.DataFrame, first: bool, window: int) -> pd.DataFrame:
+    """Per run of one condition's episodes ``c``: mean reward over a window of episodes.
+
+    The first ``window`` episodes (``first``), or the last ``window``.
+    """
     m = int(c["episode"].max())
     sel = c[c["episode"] <= window] if first else c[c["episode"] > m - window]
     return sel.groupby("run_id").agg(reward=("reward", "mean"), replicate=("replicate", "first"))

@@ -209,7 +209,10 @@ def trainer_diagnostics(episodes: pd.DataFrame) -> pd.DataFrame:
     need = {"trainer", "training", *DIAGNOSTICS}
     if not need <= set(episodes.columns):
         return pd.DataFrame()
-    ep = episodes[episodes["trainer"].notna() & (episodes["trainer"] != "none")]
+    used = ["run_id", "episode", "condition", "mode", "training", *DIAGNOSTICS,
+            *[c for c in (*PHASE1, "train_episodes") if c in episodes.columns]]
+    ep = episodes[used]  # only the columns read below: the sort copies every one
+    ep = ep[episodes["trainer"].notna() & (episodes["trainer"] != "none")]
     if ep.empty:
         return pd.DataFrame()
     ep = ep.sort_values(["run_id", "episode"], kind="stable")
