@@ -306,21 +306,29 @@ def prior_pairs(runs: pd.DataFrame) -> list[tuple[str, str]]:
     drawn = sorted(set().union(*drawn_columns(sim))) if len(sim) else []
     conds = sim.drop_duplicates("condition")
     keys = [c for c in parameter_columns(conds) if c not in WINDOW and c not in drawn]
+    draws = _draws(sim, drawn) if drawn else {}
     pairs = []
     for _, grp in conds.groupby(keys, sort=True, dropna=False):
         early = grp.loc[grp["train_start"] == 1, "condition"]
         later = grp.loc[grp["train_start"] > 1, "condition"]
         pairs += [(e, lt) for e in early for lt in later
-                  if not drawn or _same_draws(sim, e, lt, drawn)]
+                  if not drawn or _same_draws(draws.get(e), draws.get(lt))]
     return pairs
 
 
-def _same_draws(sim: pd.DataFrame, a: str, b: str, drawn: list[str]) -> bool:
-    """Whether conditions ``a`` and ``b`` met the same drawn trainer on every shared replicate."""
+def _draws(sim: pd.DataFrame, drawn: list[str]) -> dict[str, pd.DataFrame]:
+    """Per condition of a run frame: its ``drawn`` trainer fields, indexed by replicate."""
     if "replicate" not in sim:
+        return {}
+    sub = sim[["condition", "replicate", *drawn]]
+    return {str(c): g.drop(columns="condition").set_index("replicate")
+            for c, g in sub.groupby("condition", sort=False, observed=True)}
+
+
+def _same_draws(da: pd.DataFrame | None, db: pd.DataFrame | None) -> bool:
+    """Whether two conditions' draws (:func:`_draws`) agree on every shared replicate."""
+    if da is None or db is None:
         return False
-    da = sim.loc[sim["condition"] == a, ["replicate", *drawn]].set_index("replicate")
-    db = sim.loc[sim["condition"] == b, ["replicate", *drawn]].set_index("replicate")
     shared = da.index.intersection(db.index)
     if not len(shared):
         return False
