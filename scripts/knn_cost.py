@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import argparse
 import time
-from dataclasses import replace
 
 import numba
 import numpy as np
@@ -69,13 +68,13 @@ def main() -> None:
     ap.add_argument("--replicate", type=int, default=0)
     ap.add_argument("--states", type=int, default=6000)
     args = ap.parse_args()
-    specs = [s for s in load_study(args.study).condition_specs
+    study = load_study(args.study)
+    specs = [study.run_spec(s.condition, args.replicate) for s in study.condition_specs
              if s.hhat.kind == "knn" and s.technique != "sarsa"
              and (not args.conditions or s.condition in args.conditions)]
     print("condition | samples per action | k | query µs cold | warm tree | warm scan | "
           "run µs/step")
     for spec in specs:
-        spec = replace(spec, replicate=args.replicate)
         states, engine = _states(spec)
         m = engine.human.model.knn
         qs = np.ascontiguousarray(states[-args.states:])

@@ -244,3 +244,22 @@ def test_the_documented_example_is_valid(tmp_path):
                                 "control_sharing beta=0.5", "control_sharing beta=1.0",
                                 "SARSA only", "tamer")
     assert len(study.specs) == 72
+
+
+def test_run_spec_is_the_run_with_its_drawn_trainer():
+    """``Study.run_spec(condition, r)`` is the r-th run of ``specs``: with a trainer
+    population, not the condition's spec with another replicate number (the trainer is
+    drawn per replicate)."""
+    study = load_study(Path(__file__).resolve().parents[1] / "studies"
+                       / "trainer-population-cp.toml")
+    by_run = {(s.condition, s.replicate): s for s in study.iter_specs()}
+    for cond in (study.conditions[0], study.conditions[7], study.conditions[-1]):
+        for r in (0, 1, study.runs - 1):
+            assert study.run_spec(cond, r) == by_run[cond, r]
+    cond = study.conditions[7]
+    undrawn = replace(next(s for s in study.condition_specs if s.condition == cond), replicate=1)
+    assert undrawn != study.run_spec(cond, 1)  # the trainer before the draw
+    with pytest.raises(KeyError, match="no condition"):
+        study.run_spec("no such condition", 0)
+    with pytest.raises(ValueError, match="outside"):
+        study.run_spec(cond, study.runs)

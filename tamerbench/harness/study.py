@@ -117,6 +117,22 @@ class Study(Header):
             for r in range(self.runs):
                 yield _replicate(s, drawn, r)
 
+    def run_spec(self, condition: str, replicate: int) -> RunSpec:
+        """The RunSpec of one run: ``condition``'s replicate ``replicate``, its trainer drawn.
+
+        ``dataclasses.replace(condition_spec, replicate=r)`` is not that run when the
+        condition has a trainer population (it keeps the trainer before the draw).
+        Raises ``KeyError`` for an unknown condition, ``ValueError`` for a replicate
+        outside ``0..runs-1``.
+        """
+        if not 0 <= replicate < self.runs:
+            raise ValueError(f"replicate {replicate} outside 0..{self.runs - 1} of {self.name}")
+        drawn = self.populations or (None,) * len(self.condition_specs)
+        for s, d in zip(self.condition_specs, drawn, strict=True):
+            if s.condition == condition:
+                return _replicate(s, d, replicate)
+        raise KeyError(f"no condition {condition!r} in {self.name}")
+
     @functools.cached_property
     def specs(self) -> tuple[RunSpec, ...]:
         """Every run's RunSpec (built on first use; see :meth:`iter_specs`)."""
