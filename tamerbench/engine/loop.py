@@ -278,7 +278,7 @@ def _observe(cfg: LoopConfig, rbf: RBF, lr: Learner, state: np.ndarray, idx: np.
     q_values_slopes(lr, rbf.block, rbf.n_state, rbf.bias, cfg.n_actions, idx, val, k, q, slope)
 
 
-@kernel
+@kernel(inline="always")
 def _observe_human(cfg: LoopConfig, md: Model, inf: Influence, wk: Work, beta_ep: float) -> None:
     """Fill Ĥ and beta of every action at ``wk.state`` (after :func:`_observe`)."""
     if cfg.hhat_kind != hhat.KNN:
