@@ -161,7 +161,8 @@ class KnnModel(NamedTuple):
     insertion order, and finds the k-th smallest of their distances by selection; the
     neighbours are the samples below it and, of those at it, the earliest. That is the
     same set as the tree's, and on the few hundred to few thousand samples of a cart-pole
-    run it is found in about half the time (docs/engine.md, "The k-NN Ĥ's share").
+    run it is found in a third to a quarter of the time (docs/engine.md, "The k-NN Ĥ's
+    share").
 
     Warm start: each action remembers the k neighbours of its last query. Their largest
     distance to the next query bounds that query's k-th nearest distance from above (they

@@ -110,10 +110,14 @@ class Study(Header):
         """Number of runs: conditions x replicates."""
         return len(self.condition_specs) * self.runs
 
+    def _with_draws(self) -> Iterator[tuple[RunSpec, _Drawn | None]]:
+        """Each condition's spec with its trainer population (``None``: none)."""
+        return zip(self.condition_specs, self.populations or
+                   (None,) * len(self.condition_specs), strict=True)
+
     def iter_specs(self) -> Iterator[RunSpec]:
         """Every run's RunSpec, condition by condition, replicates 0..runs-1 in each."""
-        for s, drawn in zip(self.condition_specs, self.populations or
-                            (None,) * len(self.condition_specs), strict=True):
+        for s, drawn in self._with_draws():
             for r in range(self.runs):
                 yield _replicate(s, drawn, r)
 
@@ -127,8 +131,7 @@ class Study(Header):
         """
         if not 0 <= replicate < self.runs:
             raise ValueError(f"replicate {replicate} outside 0..{self.runs - 1} of {self.name}")
-        drawn = self.populations or (None,) * len(self.condition_specs)
-        for s, d in zip(self.condition_specs, drawn, strict=True):
+        for s, d in self._with_draws():
             if s.condition == condition:
                 return _replicate(s, d, replicate)
         raise KeyError(f"no condition {condition!r} in {self.name}")
