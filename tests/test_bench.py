@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import importlib.util
 import json
+import shutil
 import sys
 from pathlib import Path
 
@@ -53,10 +54,12 @@ def test_compile_is_measured_once_for_all_rows(monkeypatch, tmp_path):
     calls = []
     monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "user"))
     monkeypatch.setattr(bench, "_child", _fake_children(calls))
+    # this process's cache lacks the loop (numba's own cache folder is fixed at import, so
+    # the variable above does not empty it): the compiled rows wait for the compile processes
+    monkeypatch.setattr(bench, "loop_cached", lambda: False)
     measured = []
 
     def fake_measure(spec, repeats):
-        # an empty cache of its own: the compiled rows wait for the compile processes
         measured.append(len(calls))
         return {"steps_per_s": 1.0, "median_steps_per_s": 1.0, "steps": 1}
 
@@ -171,3 +174,48 @@ def test_table_columns_stay_aligned_with_long_row_names():
     lines = bench.format_table(rows).splitlines()
     assert len({len(line) for line in lines}) == 1
     assert len({line.index("compiled") for line in lines[2:]}) == 1
+
+
+COMPARE_STUDY = """
+[study]
+name = "compare"
+description = "compare_checkouts test"
+seed = 5
+runs = 1
+episodes = 5
+
+[defaults]
+task = "cart_pole"
+sarsa.rbf_per_dim = 3
+
+[[conditions]]
+technique = "sarsa"
+"""
+
+
+def _compare(tmp_path: Path, base: Path) -> list[str]:
+    import os
+    import subprocess
+
+    study = tmp_path / "compare.toml"
+    study.write_text(COMPARE_STUDY)
+    env = dict(os.environ, NUMBA_DISABLE_JIT="1")  # pure Python: no compile of two copies
+    out = subprocess.run([sys.executable, str(ROOT / "scripts" / "compare_checkouts.py"),
+                          str(study), "--base", str(base), "--rounds", "1"], env=env,
+                         capture_output=True, text=True, timeout=300, check=True).stdout
+    return [line for line in out.splitlines() if line.startswith("| sarsa |")]
+
+
+def test_compare_checkouts_sees_same_and_different_records(tmp_path):
+    """Against itself the records are the same bits; against other physics they are not."""
+    (row,) = _compare(tmp_path, ROOT)
+    assert row.endswith("| yes |"), row
+    other = tmp_path / "other"
+    shutil.copytree(ROOT / "tamerbench", other / "tamerbench",
+                    ignore=shutil.ignore_patterns("__pycache__"))
+    pole = other / "tamerbench" / "tasks" / "cart_pole.py"
+    text = pole.read_text()
+    assert "GRAVITY = 9.8\n" in text
+    pole.write_text(text.replace("GRAVITY = 9.8\n", "GRAVITY = 40.0\n"))
+    (row,) = _compare(tmp_path, other)
+    assert row.endswith("| NO |"), row

@@ -134,8 +134,11 @@ def test_ctrl_c_writes_the_session(tmp_path):
     cmd = [sys.executable, "-m", "tamerbench.cli", "live", "--no-browser", "--out",
            str(tmp_path), "--step-seconds", "0.01", "--set", "study.episodes=50",
            "--set", "train_episodes=50", "--set", "max_steps=100"]
+    # a process started in the background inherits SIGINT ignored, and Python then installs
+    # no KeyboardInterrupt handler: give the child the default disposition
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env=env, cwd=tmp_path)
+                            env=env, cwd=tmp_path,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         line = proc.stdout.readline()
         assert "open http://127.0.0.1:" in line, line + proc.stderr.read()

@@ -456,7 +456,7 @@ def _begin(cfg: LoopConfig, tech: int, rbf: RBF, lr: Learner, md: Model, inf: In
                     last_reward=0.0)
 
 
-@kernel
+@kernel(inline="always")
 def _step(cfg: LoopConfig, tech: int, rbf: RBF, lr: Learner, md: Model, fb: Feedback,
           inf: Influence, cur: Work, nxt: Work, p: Progress, epsilon: float, beta_ep: float,
           training: bool, rng_env: np.random.Generator, rng_agent: np.random.Generator,
@@ -525,12 +525,17 @@ def _step(cfg: LoopConfig, tech: int, rbf: RBF, lr: Learner, md: Model, fb: Feed
 # ----------------------------------------------------------------------------- one episode
 
 
-@kernel(inline="always")
+@kernel
 def _episode(cfg: LoopConfig, tech: int, rbf: RBF, lr: Learner, md: Model, fb: Feedback,
              inf: Influence, cur: Work, nxt: Work, p: Progress, epsilon: float, beta_ep: float,
              training: bool, rng_env: np.random.Generator, rng_agent: np.random.Generator,
              rng_trainer: np.random.Generator, episode: int) -> Progress:
-    """THE episode loop: :func:`_step` from ``p`` (:func:`_begin`'s) until the episode ends."""
+    """THE episode loop: :func:`_step` from ``p`` (:func:`_begin`'s) until the episode ends.
+
+    A function of its own with :func:`_step` inlined, so that no call passes the run's
+    structures per step (about 880 arguments once numba flattens them; docs/engine.md,
+    *The step's call*).
+    """
     while not p.done:
         p = _step(cfg, tech, rbf, lr, md, fb, inf, cur, nxt, p, epsilon, beta_ep, training,
                   rng_env, rng_agent, rng_trainer, episode)
