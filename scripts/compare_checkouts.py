@@ -5,7 +5,8 @@
 
 Each checkout's package is copied into a temporary folder under a name of its own
 (``tb_base``, ``tb_new``; every ``tamerbench`` in its source renamed), so both engines live
-in one Python process with numba caches of their own. One run of each condition
+in one Python process with numba caches of their own (in the usual cache folder, under
+the digest of the renamed source). One run of each condition
 (replicate ``--replicate``, with its drawn trainer: ``Study.run_spec``) is made with
 each, then ``--rounds`` rounds alternate them run by run, and the best time per step of
 each is printed with their ratio. Both meet the same load at nearly the same moment,
@@ -42,6 +43,13 @@ def _copy(checkout: Path, name: str, into: Path) -> None:
     shutil.copytree(src, dst, ignore=shutil.ignore_patterns("__pycache__"))
     for path in dst.rglob("*.py"):
         path.write_text(_WORD.sub(name, path.read_text()))
+    # keep the numba cache beside the usual one (its digest is the renamed source's)
+    cache = dst / "base" / "numba_cache.py"
+    text = cache.read_text()
+    folder = f'base / "{name}" / "numba"'
+    if folder not in text:
+        sys.exit(f"compare_checkouts: {cache} does not name its cache folder as expected")
+    cache.write_text(text.replace(folder, 'base / "tamerbench" / "numba"'))
 
 
 def _same(a: dict, b: dict) -> bool:
