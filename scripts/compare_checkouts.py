@@ -28,17 +28,24 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import NoReturn
 
 import numpy as np
 
 _WORD = re.compile(r"\btamerbench\b")
 
 
+def _fail(message: str) -> NoReturn:
+    """Bad input: one line on stderr, exit 2 (as the command line does)."""
+    print(f"compare_checkouts: {message}", file=sys.stderr)
+    sys.exit(2)
+
+
 def _copy(checkout: Path, name: str, into: Path) -> None:
     """Copy ``checkout``'s package to ``into/name`` with its own name in every source file."""
     src = checkout / "tamerbench"
     if not (src / "__init__.py").is_file():
-        sys.exit(f"compare_checkouts: {checkout} has no tamerbench/ package")
+        _fail(f"{checkout} has no tamerbench/ package")
     dst = into / name
     shutil.copytree(src, dst, ignore=shutil.ignore_patterns("__pycache__"))
     for path in dst.rglob("*.py"):
@@ -48,7 +55,7 @@ def _copy(checkout: Path, name: str, into: Path) -> None:
     text = cache.read_text()
     folder = f'base / "{name}" / "numba"'
     if folder not in text:
-        sys.exit(f"compare_checkouts: {cache} does not name its cache folder as expected")
+        _fail(f"{cache} does not name its cache folder as expected")
     cache.write_text(text.replace(folder, 'base / "tamerbench" / "numba"'))
 
 
@@ -82,12 +89,10 @@ def main() -> None:
         for key, name in names.items():
             study = importlib.import_module(f"{name}.harness.study").load_study(args.study)
             known = [s.condition for s in study.condition_specs]
-            wanted = args.conditions or known
-            for c in wanted:
-                if c not in known:
-                    sys.exit(f"compare_checkouts: no condition {c!r} in {args.study}; "
-                             f"its conditions: {', '.join(known)}")
-            specs = {c: study.run_spec(c, args.replicate) for c in wanted}
+            try:
+                specs = {c: study.run_spec(c, args.replicate) for c in args.conditions or known}
+            except (KeyError, ValueError) as exc:  # an unknown condition, a bad replicate
+                _fail(f"{exc.args[0]} ({args.study}); its conditions: {', '.join(known)}")
             engines[key] = (importlib.import_module(f"{name}.run").run, specs)
         conditions = list(engines["new"][1])
         first = {key: {c: run(specs[c]) for c in conditions}  # compiles or loads the cache
